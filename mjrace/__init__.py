@@ -1,0 +1,42 @@
+"""mjrace: head-to-head autonomous racing in MuJoCo.
+
+Importing :mod:`mjrace` registers the Gymnasium environments (``mjrace/HeadToHead-v0``,
+``mjrace/TimeTrial-v0``) when that subpackage is present. Heavy pieces are imported lazily.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mjrace.errors import MjraceError
+
+__version__ = "0.1.0"
+
+__all__ = ["MjraceError", "Track", "World", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "Track":
+        from mjrace.tracks import Track
+
+        return Track
+    if name == "World":
+        from mjrace.sim.world import World
+
+        return World
+    if name == "suite":
+        from mjrace import suite
+
+        return suite
+    raise AttributeError(f"module 'mjrace' has no attribute {name!r}")
+
+
+def _register_envs() -> None:
+    try:
+        from mjrace.envs import registration
+    except ImportError:  # environments not built yet
+        return
+    registration.register_all()
+
+
+_register_envs()

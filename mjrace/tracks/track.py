@@ -1,0 +1,329 @@
+"""The :class:`Track`: a closed centerline as a periodic arc-length spline with widths.
+
+Conventions (used everywhere in mjrace):
+
+* ``s`` is arc length along the centerline in metres, ``0 <= s < length``, increasing in the
+  driving direction. ``s = 0`` is the start/finish line.
+* ``psi(s)`` is the heading of the centerline tangent, measured counter-clockwise from the world
+  +x axis, in radians.
+* ``kappa(s) = dpsi/ds`` is the signed curvature: positive in a left (counter-clockwise) turn.
+* The normal ``n(s) = (-sin psi, cos psi)`` points to the **left** of the driving direction.
+* The lateral offset ``e`` is **positive to the left**: ``p = c(s) + e n(s)``. The usable road is
+  ``-w_right(s) <= e <= w_left(s)``.
+* ``direction`` is ``"ccw"`` when the centerline encloses its area counter-clockwise (mostly left
+  turns) and ``"cw"`` otherwise.
+
+A track may also carry an elevation ``z(s)`` (metres) and a banking angle ``bank(s)`` (radians,
+positive when the left edge is higher than the right edge).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial import cKDTree
+
+from mjrace.errors import TrackError
+
+
+@dataclass(frozen=True)
+class TrackSampling:
+    """Resolution of the internal representation of a :class:`Track`.
+
+    Attributes:
+        spline_step_m: target spacing of the knots of the arc-length spline, in metres.
+        lookup_step_m: spacing of the dense polyline used for nearest-point queries; the Frenet
+            projection is then refined with Newton steps on the spline, so this only needs to be
+            fine enough to pick the right segment.
+        newton_steps: Newton refinement steps of the (x, y) -> (s, e) projection.
+    """
+
+    spline_step_m: float = 0.5
+    lookup_step_m: float = 0.25
+    newton_steps: int = 2
+
+
+def _periodic_spline(s: np.ndarray, values: np.ndarray, period: float) -> CubicSpline:
+    """Periodic cubic spline through ``values`` at ``s`` (the first value is repeated at period)."""
+    knots = np.append(s, period)
+    vals = np.concatenate([values, values[:1]], axis=0)
+    return CubicSpline(knots, vals, bc_type="periodic", axis=0)
+
+
+class Track:
+    """A closed racing track: centerline, widths and optional elevation and banking.
+
+    Args:
+        xy: ``(N, 2)`` centerline points in driving order; the loop is closed implicitly (the last
+            point must not repeat the first; if it does it is dropped).
+        w_right: width from the centerline to the right boundary, scalar or ``(N,)``, metres.
+        w_left: width from the centerline to the left boundary, scalar or ``(N,)``, metres.
+        z: optional elevation at each point, ``(N,)`` metres.
+        bank: optional banking angle at each point, ``(N,)`` radians (positive: left edge higher).
+        name: a human-readable name.
+        sampling: resolution of the internal representation.
+
+    Raises:
+        TrackError: fewer than 4 points, non-finite values, non-positive widths or duplicate
+            consecutive points.
+    """
+
+    def __init__(
+        self,
+        xy: np.ndarray | Sequence[Sequence[float]],
+        w_right: float | np.ndarray,
+        w_left: float | np.ndarray,
+        z: np.ndarray | None = None,
+        bank: np.ndarray | None = None,
+        name: str = "track",
+        sampling: TrackSampling | None = None,
+    ) -> None:
+        self.name = name
+        self.sampling = sampling or TrackSampling()
+        pts = np.asarray(xy, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise TrackError(f"track {name!r}: centerline must have shape (N, 2), got {pts.shape}")
+        n = len(pts)
+        wr = np.broadcast_to(np.asarray(w_right, dtype=float), (n,)).copy()
+        wl = np.broadcast_to(np.asarray(w_left, dtype=float), (n,)).copy()
+        zz = None if z is None else np.broadcast_to(np.asarray(z, dtype=float), (n,)).copy()
+        bb = None if bank is None else np.broadcast_to(np.asarray(bank, dtype=float), (n,)).copy()
+        if n >= 2 and np.allclose(pts[0], pts[-1]):
+            pts, wr, wl = pts[:-1], wr[:-1], wl[:-1]
+            zz = None if zz is None else zz[:-1]
+            bb = None if bb is None else bb[:-1]
+            n -= 1
+        if n < 4:
+            raise TrackError(f"track {name!r}: needs at least 4 centerline points, got {n}")
+        for label, arr in (("x/y", pts), ("w_right", wr), ("w_left", wl), ("z", zz), ("bank", bb)):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                bad = int(np.argwhere(~np.isfinite(np.atleast_2d(arr.T).T))[0][0])
+                raise TrackError(f"track {name!r}: non-finite {label} at point {bad}")
+        for label, arr in (("w_right", wr), ("w_left", wl)):
+            if np.any(arr <= 0):
+                bad = int(np.argmax(arr <= 0))
+                raise TrackError(
+                    f"track {name!r}: {label} must be positive, got {arr[bad]:g} at point {bad}"
+                )
+        seg = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
+        if np.any(seg < 1e-9):
+            bad = int(np.argmax(seg < 1e-9))
+            raise TrackError(
+                f"track {name!r}: duplicate consecutive points at {bad} and {(bad + 1) % n}"
+            )
+        self.points = pts
+        self._build(pts, wr, wl, zz, bb, seg)
+
+    # ------------------------------------------------------------------ construction
+    def _build(self, pts, wr, wl, zz, bb, seg) -> None:
+        # 1) chord-length periodic spline through the input points.
+        u = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        period_u = float(seg.sum())
+        chord = _periodic_spline(u, pts, period_u)
+        # 2) true arc length of that spline by dense sampling (Simpson on a fine grid).
+        m = max(2000, int(period_u / 0.05))
+        ud = np.linspace(0.0, period_u, m + 1)
+        speed = np.linalg.norm(chord(ud, 1), axis=1)
+        ds = (speed[:-1] + speed[1:]) * 0.5 * np.diff(ud)
+        s_of_u = np.concatenate([[0.0], np.cumsum(ds)])
+        length = float(s_of_u[-1])
+        # 3) re-parametrise by arc length on a uniform grid.
+        nk = max(16, int(np.ceil(length / self.sampling.spline_step_m)))
+        s_knots = np.linspace(0.0, length, nk, endpoint=False)
+        u_knots = np.interp(s_knots, s_of_u, ud)
+        xy_knots = chord(u_knots)
+        self.length = length
+        self._xy = _periodic_spline(s_knots, xy_knots, length)
+        # Per-point quantities at the input points' arc length.
+        s_pts = np.interp(u, ud, s_of_u)
+        self.s_points = s_pts
+        self._w_s = s_pts
+        self._wr = wr
+        self._wl = wl
+        self._z = None if zz is None else _periodic_spline(s_pts, zz, length)
+        self._bank = None if bb is None else _periodic_spline(s_pts, bb, length)
+        # Dense lookup polyline for nearest-point queries.
+        nl = max(64, int(np.ceil(length / self.sampling.lookup_step_m)))
+        self._s_lookup = np.linspace(0.0, length, nl, endpoint=False)
+        self._xy_lookup = self._xy(self._s_lookup)
+        self._kdtree = cKDTree(self._xy_lookup)
+        area = 0.5 * np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1])
+        self.direction = "ccw" if area > 0 else "cw"
+
+    # ------------------------------------------------------------------ geometry along s
+    def wrap(self, s: np.ndarray | float) -> np.ndarray:
+        """Arc length wrapped into ``[0, length)``."""
+        return np.mod(s, self.length)
+
+    def xy(self, s: np.ndarray | float) -> np.ndarray:
+        """Centerline position ``(..., 2)`` at arc length ``s``."""
+        return self._xy(self.wrap(s))
+
+    def tangent(self, s: np.ndarray | float) -> np.ndarray:
+        """Unit tangent ``(..., 2)`` in the driving direction."""
+        d = self._xy(self.wrap(s), 1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def normal(self, s: np.ndarray | float) -> np.ndarray:
+        """Unit normal ``(..., 2)`` pointing to the left of the driving direction."""
+        t = self.tangent(s)
+        return np.stack([-t[..., 1], t[..., 0]], axis=-1)
+
+    def heading(self, s: np.ndarray | float) -> np.ndarray:
+        """Heading ``psi(s)`` of the tangent, radians counter-clockwise from +x."""
+        d = self._xy(self.wrap(s), 1)
+        return np.arctan2(d[..., 1], d[..., 0])
+
+    def curvature(self, s: np.ndarray | float) -> np.ndarray:
+        """Signed curvature ``kappa(s)`` in 1/m, positive in a left turn."""
+        ss = self.wrap(s)
+        d1 = self._xy(ss, 1)
+        d2 = self._xy(ss, 2)
+        cross = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
+        return cross / np.linalg.norm(d1, axis=-1) ** 3
+
+    def _periodic_interp(self, s, values) -> np.ndarray:
+        sp = np.append(self._w_s, self.length)
+        vp = np.append(values, values[0])
+        return np.interp(self.wrap(s), sp, vp)
+
+    def width_left(self, s: np.ndarray | float) -> np.ndarray:
+        """Distance from the centerline to the left boundary at ``s`` (piecewise linear)."""
+        return self._periodic_interp(s, self._wl)
+
+    def width_right(self, s: np.ndarray | float) -> np.ndarray:
+        """Distance from the centerline to the right boundary at ``s`` (piecewise linear)."""
+        return self._periodic_interp(s, self._wr)
+
+    def elevation(self, s: np.ndarray | float) -> np.ndarray:
+        """Elevation ``z(s)`` in metres (zero on a flat track)."""
+        if self._z is None:
+            return np.zeros(np.shape(s))
+        return self._z(self.wrap(s))
+
+    def banking(self, s: np.ndarray | float) -> np.ndarray:
+        """Banking angle at ``s`` in radians (zero on a flat track)."""
+        if self._bank is None:
+            return np.zeros(np.shape(s))
+        return self._bank(self.wrap(s))
+
+    @property
+    def is_flat(self) -> bool:
+        """True when the track has neither elevation nor banking."""
+        return self._z is None and self._bank is None
+
+    @property
+    def has_elevation(self) -> bool:
+        return self._z is not None
+
+    @property
+    def has_banking(self) -> bool:
+        return self._bank is not None
+
+    @property
+    def widths_at_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(w_right, w_left)`` at the input points."""
+        return self._wr.copy(), self._wl.copy()
+
+    # ------------------------------------------------------------------ Frenet frame
+    def to_cartesian(self, s: np.ndarray | float, e: np.ndarray | float) -> np.ndarray:
+        """Frenet ``(s, e)`` to world ``(x, y)``; ``e`` positive to the left. Returns ``(..., 2)``."""
+        s = np.asarray(s, dtype=float)
+        e = np.asarray(e, dtype=float)
+        return self.xy(s) + e[..., None] * self.normal(s)
+
+    def to_frenet(
+        self, xy: np.ndarray | Sequence[float], s_hint: np.ndarray | float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World ``(x, y)`` to Frenet ``(s, e)`` by projection onto the centerline.
+
+        Vectorised over leading dimensions of ``xy`` (shape ``(..., 2)``). The nearest point of a
+        dense polyline is found with a KD-tree and refined by Newton steps on the spline, which
+        gives sub-millimetre accuracy. ``s_hint`` (same leading shape) restricts the search to
+        within a quarter of the track around the hint, which disambiguates points near places
+        where two parts of the track come close.
+
+        Returns:
+            ``(s, e)`` with ``s`` in ``[0, length)`` and ``e`` positive to the left.
+        """
+        p = np.asarray(xy, dtype=float)
+        lead = p.shape[:-1]
+        p2 = p.reshape(-1, 2)
+        if s_hint is None:
+            _, idx = self._kdtree.query(p2)
+            s = self._s_lookup[idx]
+        else:
+            s = self._nearest_near_hint(p2, np.broadcast_to(s_hint, lead).reshape(-1))
+        for _ in range(self.sampling.newton_steps):
+            c = self._xy(s)
+            d1 = self._xy(s, 1)
+            d2 = self._xy(s, 2)
+            r = c - p2
+            g = np.sum(r * d1, axis=1)
+            h = np.sum(d1 * d1, axis=1) + np.sum(r * d2, axis=1)
+            h = np.where(h > 1e-6, h, 1.0)
+            step = np.clip(g / h, -self.sampling.lookup_step_m, self.sampling.lookup_step_m)
+            s = np.mod(s - step, self.length)
+        c = self._xy(s)
+        t = self._xy(s, 1)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        r = p2 - c
+        e = t[:, 0] * r[:, 1] - t[:, 1] * r[:, 0]
+        return s.reshape(lead), e.reshape(lead)
+
+    def _nearest_near_hint(self, p2: np.ndarray, hint: np.ndarray) -> np.ndarray:
+        n = len(self._s_lookup)
+        span = max(8, n // 8)
+        i0 = np.round(self.wrap(hint) / self.length * n).astype(int)
+        offs = np.arange(-span, span + 1)
+        idx = (i0[:, None] + offs[None, :]) % n
+        d = np.sum((self._xy_lookup[idx] - p2[:, None, :]) ** 2, axis=2)
+        return self._s_lookup[idx[np.arange(len(p2)), np.argmin(d, axis=1)]]
+
+    def progress_delta(self, s_new: np.ndarray | float, s_old: np.ndarray | float) -> np.ndarray:
+        """Signed arc length from ``s_old`` to ``s_new`` taking the short way round the loop."""
+        d = np.asarray(s_new) - np.asarray(s_old)
+        return (d + 0.5 * self.length) % self.length - 0.5 * self.length
+
+    # ------------------------------------------------------------------ sampling helpers
+    def sample(self, step_m: float) -> np.ndarray:
+        """Arc lengths of about ``step_m`` spacing covering the loop (endpoint excluded)."""
+        n = max(4, int(np.ceil(self.length / step_m)))
+        return np.linspace(0.0, self.length, n, endpoint=False)
+
+    def boundaries(self, step_m: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right boundary polylines ``(M, 2)`` sampled every ``step_m``."""
+        s = self.sample(step_m)
+        c = self.xy(s)
+        n = self.normal(s)
+        left = c + self.width_left(s)[:, None] * n
+        right = c - self.width_right(s)[:, None] * n
+        return left, right
+
+    def min_radius(self, step_m: float = 0.25) -> float:
+        """Smallest radius of curvature of the centerline (metres)."""
+        k = np.abs(self.curvature(self.sample(step_m)))
+        return float(1.0 / max(k.max(), 1e-12))
+
+    def scaled(self, factor: float) -> Track:
+        """A copy scaled by ``factor`` (positions, widths and elevation; banking unchanged)."""
+        if not np.isfinite(factor) or factor <= 0:
+            raise TrackError(f"scale factor must be positive and finite, got {factor}")
+        return Track(
+            self.points * factor,
+            self._wr * factor,
+            self._wl * factor,
+            z=None if self._z is None else self.elevation(self.s_points) * factor,
+            bank=None if self._bank is None else self.banking(self.s_points),
+            name=self.name,
+            sampling=self.sampling,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Track({self.name!r}, length={self.length:.1f} m, direction={self.direction}, "
+            f"points={len(self.points)})"
+        )
