@@ -1,0 +1,1 @@
+"""Controllers: agent interface, CBF shield, LQR, pure pursuit, MCTS planner."""

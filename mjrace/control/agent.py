@@ -1,0 +1,144 @@
+"""The one interface every controller implements, classical and learned.
+
+An agent is told about the race once per episode through :meth:`Agent.reset` (an
+:class:`AgentContext`: track, racing line, car parameters, its car index) and is then asked for an
+action every control step through :meth:`Agent.act` with an :class:`AgentObservation`, which
+holds both the privileged simulator state (for classical controllers) and the environment's
+observation vector (for learned policies). The action is ``[throttle d, steering]`` in
+``[-1, 1]``; steering is scaled by the car's ``delta_max``.
+
+Agents are made by name through :func:`make_agent`; a module that defines an agent registers a
+factory with :func:`register_agent`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from mjrace.errors import UnknownNameError
+
+
+@dataclass
+class AgentContext:
+    """What an agent knows about the race before it starts.
+
+    Attributes:
+        track: the :class:`mjrace.tracks.Track` raced on.
+        car: the vehicle parameters of the agent's car (``mjrace.vehicle`` dataclass).
+        index: the agent's car index in the world (0 is the ego car of the environments).
+        raceline: the racing line (``mjrace.raceline`` result) or ``None`` when not available.
+        control_dt: control period in seconds.
+        n_cars: number of cars in the race.
+        extras: anything else a specific agent needs (e.g. checkpoint layout, planner lanes).
+    """
+
+    track: Any
+    car: Any
+    index: int = 0
+    raceline: Any = None
+    control_dt: float = 0.02
+    n_cars: int = 2
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class AgentObservation:
+    """What an agent sees at one control step.
+
+    Attributes:
+        states: ``(n_cars, 6)`` car states ``x, y, yaw, vx, vy, omega`` (world position and yaw,
+            body-frame velocities, as in eq. 2 of the paper).
+        index: the observing car's index into ``states``.
+        time: race time in seconds.
+        s: ``(n_cars,)`` progress along the centerline in metres (unwrapped: laps * length + s).
+        vector: the environment's normalised observation vector for this car, if any.
+        target: the high-level target ``(lane offset e, speed)`` for this car, if a planner runs.
+        lidar: ``(n_rays,)`` lidar ranges of this car in metres, if computed.
+    """
+
+    states: np.ndarray
+    index: int = 0
+    time: float = 0.0
+    s: np.ndarray | None = None
+    vector: np.ndarray | None = None
+    target: np.ndarray | None = None
+    lidar: np.ndarray | None = None
+
+    @property
+    def ego(self) -> np.ndarray:
+        """The observing car's state ``(6,)``."""
+        return self.states[self.index]
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """A controller: ``reset`` once per episode, then ``act`` every control step."""
+
+    name: str
+
+    def reset(self, context: AgentContext, seed: int | None = None) -> None: ...
+
+    def act(self, observation: AgentObservation) -> np.ndarray: ...
+
+
+AgentFactory = Callable[..., Agent]
+_REGISTRY: dict[str, AgentFactory] = {}
+_DESCRIPTIONS: dict[str, str] = {}
+
+
+def register_agent(name: str, description: str = "") -> Callable[[AgentFactory], AgentFactory]:
+    """Decorator registering an agent factory under ``name`` (used by the CLI and the envs)."""
+
+    def deco(factory: AgentFactory) -> AgentFactory:
+        _REGISTRY[name] = factory
+        doc_lines = (factory.__doc__ or "").strip().splitlines()
+        _DESCRIPTIONS[name] = description or (doc_lines[0] if doc_lines else "")
+        return factory
+
+    return deco
+
+
+def _load_builtin_agents() -> None:
+    """Import the modules that register the built-in agents (lazily, to keep imports light)."""
+    import importlib
+
+    for module in (
+        "mjrace.control.pure_pursuit",
+        "mjrace.control.lqr",
+        "mjrace.control.hierarchical",
+        "mjrace.train.policy_agent",
+    ):
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+
+
+def agent_names() -> list[str]:
+    """Names of every registered agent, sorted."""
+    _load_builtin_agents()
+    return sorted(_REGISTRY)
+
+
+def agent_descriptions() -> dict[str, str]:
+    """One line describing each registered agent."""
+    _load_builtin_agents()
+    return dict(sorted(_DESCRIPTIONS.items()))
+
+
+def make_agent(name: str, **kwargs: Any) -> Agent:
+    """Build the agent registered as ``name``; an unknown name lists the valid ones."""
+    _load_builtin_agents()
+    if name not in _REGISTRY:
+        raise UnknownNameError(f"unknown agent {name!r}; valid agents: {', '.join(sorted(_REGISTRY))}")
+    return _REGISTRY[name](**kwargs)
+
+
+def clip_action(action: np.ndarray) -> np.ndarray:
+    """An action as a float ``(2,)`` array clipped to ``[-1, 1]``."""
+    return np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
