@@ -1,0 +1,125 @@
+"""The paper's low-level reward, term by term, with every weight in :class:`RewardConfig`.
+
+Terms (names are the keys of ``info["reward_terms"]``; DESIGN.md "Rewards"):
+
+==============  ===========================================================================
+``target``      ``k_target * exp(-d_tc)`` when a checkpoint is crossed, where ``d_tc`` is the
+                distance to the high-level target at that checkpoint: the lateral miss of the
+                target lane centre (in lane widths) plus the miss of the target speed window
+                (in units of ``speed_scale_mps``).
+``time``        ``-k_time * dt`` at each checkpoint crossing, ``dt`` the time since the
+                previous checkpoint.
+``swerve``      ``-k_swerve`` per step on a straight section while the car moves sideways
+                relative to the track faster than ``swerve_rate_mps``.
+``wall``        ``-k_wall_hit`` per reward ray shorter than ``h`` that ends on a wall.
+``opponent``    ``-k_opp_1`` per reward ray shorter than ``h`` that ends on the opponent, and
+                ``-k_opp_2`` more for each such ray that points forward (the set phi).
+``brake_slip``  ``-k_brake`` when slower than the target speed window while not accelerating
+                (``d <= 0``), and ``-k_slip * (alpha_f^2 + alpha_r^2)``.
+``constraint``  ``-k_constraint * (C_right^2 + C_left^2)``, the CBF violation (zero when no
+                shield runs).
+``progress``    ``k_progress * ds``, metres of progress along the centerline. Not one of the
+                paper's terms: a dense shaping term, 0 in the paper's configuration.
+==============  ===========================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjrace.sim.lidar import HIT_OPPONENT, HIT_WALL
+
+TERMS = ("target", "time", "swerve", "wall", "opponent", "brake_slip", "constraint", "progress")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights and thresholds of the reward (see the module docstring for the terms).
+
+    Attributes:
+        k_target: reward for crossing a checkpoint exactly at the target.
+        k_time: penalty per second between two checkpoints.
+        k_swerve: penalty per step for swerving on a straight.
+        swerve_rate_mps: lateral speed (relative to the centerline) that counts as swerving.
+        k_wall_hit: penalty per reward ray closer than ``h_m`` to a wall.
+        k_opp_1: penalty per reward ray closer than ``h_m`` to the opponent.
+        k_opp_2: extra penalty per such ray among the front rays.
+        h_m: the paper's lidar threshold ``h``, metres.
+        k_brake: penalty per step for braking or coasting below the target speed window.
+        speed_window_mps: half-width of the target speed window around the target speed.
+        k_slip: penalty weight on ``alpha_f^2 + alpha_r^2`` (radians^2) per step.
+        k_constraint: penalty weight on the CBF violation ``C_right^2 + C_left^2`` per step.
+        k_progress: reward per metre of progress (dense shaping; 0 follows the paper).
+        lane_width_m: lateral miss is measured in units of this width in ``d_tc``.
+        speed_scale_mps: speed miss beyond the window is measured in units of this in ``d_tc``.
+    """
+
+    k_target: float = 1.0
+    k_time: float = 0.5
+    k_swerve: float = 0.01
+    swerve_rate_mps: float = 1.5
+    k_wall_hit: float = 0.05
+    k_opp_1: float = 0.05
+    k_opp_2: float = 0.1
+    h_m: float = 0.6
+    k_brake: float = 0.01
+    speed_window_mps: float = 1.0
+    k_slip: float = 0.05
+    k_constraint: float = 0.1
+    k_progress: float = 0.1
+    lane_width_m: float = 1.4
+    speed_scale_mps: float = 4.0
+
+
+def checkpoint_distance(
+    e: float, v: float, e_target: float, v_target: float, cfg: RewardConfig
+) -> float:
+    """``d_tc``: how far a checkpoint crossing at ``(e, v)`` missed the target ``(e, v)``."""
+    lat = abs(e - e_target) / cfg.lane_width_m
+    dv = max(0.0, abs(v - v_target) - cfg.speed_window_mps) / cfg.speed_scale_mps
+    return float(np.hypot(lat, dv))
+
+
+def reward_terms(
+    cfg: RewardConfig,
+    *,
+    crossed: int,
+    checkpoint_dt: float,
+    d_tc: float,
+    on_straight: bool,
+    lateral_rate: float,
+    ranges: np.ndarray,
+    hits: np.ndarray,
+    reward_rays: np.ndarray,
+    front_mask: np.ndarray,
+    speed: float,
+    v_target: float,
+    throttle: float,
+    alpha_f: float,
+    alpha_r: float,
+    violation_sq: float,
+    progress: float,
+) -> dict[str, float]:
+    """The reward terms of one car for one control step (their sum is the reward)."""
+    t: dict[str, float] = dict.fromkeys(TERMS, 0.0)
+    if crossed:
+        t["target"] = cfg.k_target * float(np.exp(-d_tc)) * crossed
+        t["time"] = -cfg.k_time * checkpoint_dt
+    if on_straight and abs(lateral_rate) > cfg.swerve_rate_mps:
+        t["swerve"] = -cfg.k_swerve
+    r = ranges[reward_rays]
+    h = hits[reward_rays]
+    close = r <= cfg.h_m
+    t["wall"] = -cfg.k_wall_hit * float(np.count_nonzero(close & (h == HIT_WALL)))
+    opp = close & (h == HIT_OPPONENT)
+    t["opponent"] = -(
+        cfg.k_opp_1 * float(np.count_nonzero(opp))
+        + cfg.k_opp_2 * float(np.count_nonzero(opp & front_mask))
+    )
+    brake = speed < v_target - cfg.speed_window_mps and throttle <= 0.0
+    t["brake_slip"] = -(cfg.k_brake if brake else 0.0) - cfg.k_slip * (alpha_f**2 + alpha_r**2)
+    t["constraint"] = -cfg.k_constraint * violation_sq
+    t["progress"] = cfg.k_progress * progress
+    return t

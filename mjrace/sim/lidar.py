@@ -1,0 +1,158 @@
+"""Lidar: one ``mj_multiRay`` per car per control step, with hit classification.
+
+The car model carries ``n_rays`` rangefinder sites fanned from the car's extreme left to its
+extreme right (see :mod:`mjrace.vehicle`). MuJoCo would evaluate rangefinder *sensors* at every
+physics step; the policy needs ranges only at the control rate, so :class:`Lidar` casts all rays
+of a car in one ``mj_multiRay`` call from the sites' frames after the last substep. Rays only see
+the visual wall meshes and the car chassis boxes (geom groups
+:data:`~mjrace.collision.GROUP_WALL_RAY` and :data:`~mjrace.collision.GROUP_CAR_RAY`), which is
+much cheaper than testing hundreds of wall boxes, and each hit is classified by the geom it
+ended on: :data:`HIT_NONE`, :data:`HIT_WALL` or :data:`HIT_OPPONENT`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjrace.collision import ray_geomgroup
+from mjrace.errors import ConfigError
+
+HIT_NONE = 0
+HIT_WALL = 1
+HIT_OPPONENT = 2
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Lidar range, noise and the ray subsets used by the reward.
+
+    Attributes:
+        range_m: maximum range; rays that hit nothing closer report this distance.
+        noise_std_m: standard deviation of Gaussian range noise (0: exact). Noisy ranges are
+            clipped to ``[0, range_m]``; the hit class is not affected.
+        n_reward_rays: number of rays, evenly spread over the fan, that the wall/opponent
+            reward terms look at (the paper uses 9). Ignored when ``reward_rays`` is given.
+        reward_rays: explicit indices of the reward rays (0 is the leftmost ray).
+        front_cone_deg: reward rays within this angle of straight ahead are "front" rays, which
+            carry the extra opponent penalty (the paper's set phi).
+    """
+
+    range_m: float = 20.0
+    noise_std_m: float = 0.0
+    n_reward_rays: int = 9
+    reward_rays: tuple[int, ...] | None = None
+    front_cone_deg: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.range_m <= 0:
+            raise ConfigError(f"LidarConfig.range_m must be positive, got {self.range_m}")
+        if self.noise_std_m < 0:
+            raise ConfigError(f"LidarConfig.noise_std_m must be >= 0, got {self.noise_std_m}")
+
+
+class Lidar:
+    """Casts and classifies the rays of every car of a world.
+
+    Args:
+        world: a :class:`~mjrace.sim.world.World` (uses ``model``, ``data``,
+            ``lidar_site_ids``, ``car_body_ids``, ``chassis_geom_ids``, ``ray_wall_geom_ids``).
+        config: range, noise, reward subsets.
+
+    Attributes:
+        n_rays: rays per car.
+        angles: ``(n_rays,)`` ray angles in the car frame (radians, positive to the left).
+        reward_rays: indices of the reward rays; ``front_mask`` marks the front ones among them.
+    """
+
+    def __init__(self, world, config: LidarConfig | None = None) -> None:
+        self.world = world
+        self.config = config or LidarConfig()
+        m = world.model
+        self._model = m
+        self._data = world.data
+        self.site_ids = np.asarray(world.lidar_site_ids, dtype=int)
+        self.n_cars, self.n_rays = self.site_ids.shape
+        self._bodies = np.asarray(world.car_body_ids, dtype=int)
+        self._geomgroup = ray_geomgroup()
+        cls = np.zeros(m.ngeom, dtype=np.int8)
+        cls[np.asarray(world.ray_wall_geom_ids, dtype=int)] = HIT_WALL
+        cls[np.asarray(world.chassis_geom_ids, dtype=int)] = HIT_OPPONENT
+        self._geom_class = cls
+        self._geomid = np.zeros(self.n_rays, dtype=np.int32)
+        self._dist = np.zeros(self.n_rays)
+        self._vec = np.zeros(3 * self.n_rays)
+        self.ranges = np.full((self.n_cars, self.n_rays), self.config.range_m)
+        self.hits = np.zeros((self.n_cars, self.n_rays), dtype=np.int8)
+        # Ray angles in the car frame, from the site frames at the model's reference pose.
+        self.angles = self._site_angles()
+        if self.config.reward_rays is not None:
+            rr = np.asarray(self.config.reward_rays, dtype=int)
+            if rr.size == 0 or rr.min() < 0 or rr.max() >= self.n_rays:
+                raise ConfigError(
+                    f"LidarConfig.reward_rays must be indices in [0, {self.n_rays}), got {rr.tolist()}"
+                )
+        else:
+            k = min(self.config.n_reward_rays, self.n_rays)
+            rr = np.unique(np.round(np.linspace(0, self.n_rays - 1, k)).astype(int))
+        self.reward_rays = rr
+        self.front_mask = np.abs(self.angles[rr]) <= np.deg2rad(self.config.front_cone_deg)
+        self._same_origin = self._check_same_origin()
+
+    def _site_angles(self) -> np.ndarray:
+        m = self._model
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        ang = np.zeros(self.n_rays)
+        body = self._bodies[0]
+        rb = d.xmat[body].reshape(3, 3)
+        for k, sid in enumerate(self.site_ids[0]):
+            z = d.site_xmat[sid].reshape(3, 3)[:, 2]
+            local = rb.T @ z
+            ang[k] = np.arctan2(local[1], local[0])
+        return ang
+
+    def _check_same_origin(self) -> bool:
+        m = self._model
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        pos = d.site_xpos[self.site_ids]
+        return bool(np.all(np.abs(pos - pos[:, :1]) < 1e-9))
+
+    def scan(self, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Cast every car's rays at the current state.
+
+        Returns:
+            ``(ranges, hits)``: ``(n_cars, n_rays)`` distances in metres (``range_m`` where
+            nothing is hit) and hit classes (:data:`HIT_NONE`, :data:`HIT_WALL`,
+            :data:`HIT_OPPONENT`). The arrays are reused between calls: copy to keep them.
+        """
+        m, d = self._model, self._data
+        rng_m = self.config.range_m
+        site_xmat = d.site_xmat
+        site_xpos = d.site_xpos
+        vec = self._vec.reshape(self.n_rays, 3)
+        for c in range(self.n_cars):
+            sids = self.site_ids[c]
+            vec[:] = site_xmat[sids][:, [2, 5, 8]]
+            if self._same_origin:
+                mujoco.mj_multiRay(
+                    m, d, site_xpos[sids[0]], self._vec, self._geomgroup, 1,
+                    int(self._bodies[c]), self._geomid, self._dist, None, self.n_rays, rng_m,
+                )
+            else:
+                for k, sid in enumerate(sids):
+                    gid = np.zeros(1, dtype=np.int32)
+                    self._dist[k] = mujoco.mj_ray(
+                        m, d, site_xpos[sid], vec[k], self._geomgroup, 1, int(self._bodies[c]), gid
+                    )
+                    self._geomid[k] = gid[0]
+            hit = (self._geomid >= 0) & (self._dist >= 0) & (self._dist <= rng_m)
+            self.ranges[c] = np.where(hit, self._dist, rng_m)
+            self.hits[c] = np.where(hit, self._geom_class[np.maximum(self._geomid, 0)], HIT_NONE)
+        if self.config.noise_std_m > 0 and rng is not None:
+            noise = rng.normal(0.0, self.config.noise_std_m, self.ranges.shape)
+            np.clip(self.ranges + noise, 0.0, rng_m, out=self.ranges)
+        return self.ranges, self.hits
