@@ -1,0 +1,238 @@
+"""The dynamic bicycle model of paper eq. 2 as a numpy/`math` ODE, with a low-speed blend.
+
+State ``(x, y, phi, vx, vy, omega)``: position and yaw in the world frame, velocities in the
+body frame. Input ``(d, delta)``: throttle in [-1, 1] and steering angle in **radians**.
+
+High speed (``|vx| >= v_kin``): eq. 2 exactly, with
+``F_rx = (C_m1 - C_m2 vx) d - C_roll sgn(vx) - C_d vx |vx|`` (drag and rolling resistance act
+against the motion so that a coasting car stops instead of reversing; ``sgn`` is smoothed over
+``ROLL_SMOOTHING_FRACTION * v_kin_min``). Reversing uses ``|vx|`` in the slip angles and
+``sgn(vx) delta``, so that the tire forces oppose the lateral slip in both directions.
+
+Low speed (``|vx| <= v_kin_min``): the kinematic bicycle, written as accelerations so that a
+force-driven body can follow it: ``vx' = F_rx / m``; ``vy`` and ``omega`` follow their kinematic
+values ``vx l_r tan(delta) / L`` and ``vx tan(delta) / L`` (derivative of the relation plus a
+relaxation with time constant ``tau_kin`` that absorbs steering steps). Between the two speeds a
+smoothstep blends the body forces. No division by ``vx`` happens below ``v_kin_min``, so
+standstill, stopping and reversing are free of NaN and force spikes.
+
+Everything reduces to :func:`body_forces`, a scalar pure-`math` function over a coefficient
+tuple (:func:`model_coeffs`), shared with the MuJoCo tire callback so that both integrate the
+very same forces. The applied body forces ``(F_x, F_y, M_z)`` relate to the state derivative by
+``vx' = F_x / m + vy omega``, ``vy' = F_y / m - vx omega``, ``omega' = M_z / I_z``.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mjrace.vehicle.params import CarParams
+from mjrace.vehicle.tire import curriculum_tire
+
+#: Rolling resistance switches sign smoothly (tanh) over this fraction of ``v_kin_min``.
+ROLL_SMOOTHING_FRACTION = 0.1
+
+#: Coefficient tuple layout used by :func:`body_forces` (see :func:`model_coeffs`).
+COEFF_NAMES = (
+    "m", "I_z", "l_f", "l_r", "B_f", "C_f", "D_f", "B_r", "C_r", "D_r",
+    "C_m1", "C_m2", "C_roll", "C_d", "v_kin", "v_kin_min", "tau_kin", "wheelbase", "v_roll",
+)  # fmt: skip
+
+Coeffs = tuple[float, ...]
+
+
+@lru_cache(maxsize=512)
+def model_coeffs(params: CarParams, t_s: float = 1.0) -> Coeffs:
+    """The float tuple :func:`body_forces` consumes, with the eq. 4 tire at ``t_s``."""
+    bf, cf, df = curriculum_tire(params.B_f, params.C_f, params.D_f, t_s)
+    br, cr, dr = curriculum_tire(params.B_r, params.C_r, params.D_r, t_s)
+    p = params
+    return (
+        p.m, p.I_z, p.l_f, p.l_r, bf, cf, df, br, cr, dr,
+        p.C_m1, p.C_m2, p.C_roll, p.C_d, p.v_kin, p.v_kin_min, p.tau_kin,
+        p.l_f + p.l_r, max(ROLL_SMOOTHING_FRACTION * p.v_kin_min, 1e-9),
+    )  # fmt: skip
+
+
+def body_forces(
+    c: Coeffs, vx: float, vy: float, w: float, d: float, delta: float
+) -> tuple[float, float, float]:
+    """Applied body-frame force ``(F_x, F_y)`` (N) and yaw moment ``M_z`` (N m); scalar `math`."""
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll) = c
+    frx = (cm1 - cm2 * vx) * d - croll * math.tanh(vx / vroll) - cd * vx * abs(vx)
+    speed = abs(vx)
+    if speed >= vkin:
+        lam = 1.0
+    elif speed <= vkmin:
+        lam = 0.0
+    else:
+        s = (speed - vkmin) / (vkin - vkmin)
+        lam = s * s * (3.0 - 2.0 * s)
+    fx = fy = mz = 0.0
+    if lam > 0.0:
+        sd = delta if vx >= 0.0 else -delta
+        af = sd - math.atan((w * lf + vy) / speed)
+        ar = math.atan((w * lr - vy) / speed)
+        ffy = df * math.sin(cf * math.atan(bf * af))
+        fry = dr * math.sin(cr * math.atan(br * ar))
+        cosd = math.cos(delta)
+        fx = frx - ffy * math.sin(delta)
+        fy = fry + ffy * cosd
+        mz = ffy * lf * cosd - fry * lr
+        if lam == 1.0:
+            return fx, fy, mz
+        fx *= lam
+        fy *= lam
+        mz *= lam
+    # kinematic bicycle as accelerations, then as the body forces that produce them
+    k = 1.0 - lam
+    tand = math.tan(delta)
+    ax = frx / m
+    kw = tand / L
+    kr = lr * kw
+    ay = kr * ax + (kr * vx - vy) / tau
+    aw = kw * ax + (kw * vx - w) / tau
+    fx += k * m * (ax - vy * w)
+    fy += k * m * (ay + vx * w)
+    mz += k * iz * aw
+    return fx, fy, mz
+
+
+def _body_forces_np(
+    c: Coeffs, vx: np.ndarray, vy: np.ndarray, w: np.ndarray, d: np.ndarray, delta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised :func:`body_forces` over arrays of equal shape."""
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll) = c
+    frx = (cm1 - cm2 * vx) * d - croll * np.tanh(vx / vroll) - cd * vx * np.abs(vx)
+    speed = np.abs(vx)
+    s = np.clip((speed - vkmin) / (vkin - vkmin), 0.0, 1.0)
+    lam = s * s * (3.0 - 2.0 * s)
+    safe = np.maximum(speed, vkmin)
+    sd = np.where(vx >= 0.0, delta, -delta)
+    af = sd - np.arctan((w * lf + vy) / safe)
+    ar = np.arctan((w * lr - vy) / safe)
+    ffy = df * np.sin(cf * np.arctan(bf * af))
+    fry = dr * np.sin(cr * np.arctan(br * ar))
+    cosd = np.cos(delta)
+    tand = np.tan(delta)
+    ax = frx / m
+    kw = tand / L
+    kr = lr * kw
+    ay = kr * ax + (kr * vx - vy) / tau
+    aw = kw * ax + (kw * vx - w) / tau
+    k = 1.0 - lam
+    fx = lam * (frx - ffy * np.sin(delta)) + k * m * (ax - vy * w)
+    fy = lam * (fry + ffy * cosd) + k * m * (ay + vx * w)
+    mz = lam * (ffy * lf * cosd - fry * lr) + k * iz * aw
+    return fx, fy, mz
+
+
+def _split(state: ArrayLike, u: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    s = np.asarray(state, dtype=float)
+    a = np.asarray(u, dtype=float)
+    if s.shape[-1] != 6 or a.shape[-1] != 2:
+        raise ValueError(
+            f"state must have 6 entries and u 2 in the last axis, got {s.shape} and {a.shape}"
+        )
+    return s, a
+
+
+def accelerations(
+    state: ArrayLike, u: ArrayLike, params: CarParams, t_s: float = 1.0
+) -> np.ndarray:
+    """``(vx', vy', omega')`` of eq. 2 (with the low-speed blend); shape ``(..., 3)``.
+
+    For a single state this runs in scalar `math` (a few microseconds).
+    """
+    s, a = _split(state, u)
+    c = model_coeffs(params, float(t_s))
+    if s.ndim == 1 and a.ndim == 1:
+        vx, vy, w = float(s[3]), float(s[4]), float(s[5])
+        fx, fy, mz = body_forces(c, vx, vy, w, float(a[0]), float(a[1]))
+        return np.array((fx / c[0] + vy * w, fy / c[0] - vx * w, mz / c[1]))
+    lead = np.broadcast_shapes(s.shape[:-1], a.shape[:-1])
+    vx, vy, w, d, delta = (
+        np.broadcast_to(x, lead) for x in (s[..., 3], s[..., 4], s[..., 5], a[..., 0], a[..., 1])
+    )
+    fx, fy, mz = _body_forces_np(c, vx, vy, w, d, delta)
+    return np.stack((fx / c[0] + vy * w, fy / c[0] - vx * w, mz / c[1]), axis=-1)
+
+
+def derivatives(state: ArrayLike, u: ArrayLike, params: CarParams, t_s: float = 1.0) -> np.ndarray:
+    """``d state / dt`` of eq. 2, shape like ``state`` (vectorised over leading axes)."""
+    s, _ = _split(state, u)
+    acc = accelerations(state, u, params, t_s)
+    phi, vx, vy, w = s[..., 2], s[..., 3], s[..., 4], s[..., 5]
+    cp, sp = np.cos(phi), np.sin(phi)
+    out = np.empty(np.broadcast_shapes(s.shape, acc.shape[:-1] + (6,)))
+    out[..., 0] = vx * cp - vy * sp
+    out[..., 1] = vx * sp + vy * cp
+    out[..., 2] = w
+    out[..., 3:] = acc
+    return out
+
+
+def slip_angles(state: ArrayLike, delta: ArrayLike, params: CarParams) -> np.ndarray:
+    """Front and rear slip angles ``(alpha_f, alpha_r)`` (rad), shape ``(..., 2)``.
+
+    Eq. 2's definitions, with ``|vx|`` floored at ``v_kin_min`` (and ``sgn(vx) delta``) so that
+    they stay finite at standstill and have the right sign in reverse.
+    """
+    s = np.asarray(state, dtype=float)
+    dl = np.asarray(delta, dtype=float)
+    vx, vy, w = s[..., 3], s[..., 4], s[..., 5]
+    safe = np.maximum(np.abs(vx), params.v_kin_min)
+    sd = np.where(vx >= 0.0, dl, -dl)
+    af = sd - np.arctan((w * params.l_f + vy) / safe)
+    ar = np.arctan((w * params.l_r - vy) / safe)
+    return np.stack((af, ar), axis=-1)
+
+
+def step(
+    state: ArrayLike,
+    u: ArrayLike,
+    params: CarParams,
+    dt: float,
+    t_s: float = 1.0,
+    method: str = "rk4",
+) -> np.ndarray:
+    """Advance ``dt`` seconds with the input held: ``method`` "rk4" or "euler" (explicit)."""
+    s = np.asarray(state, dtype=float)
+    if method == "euler":
+        return s + dt * derivatives(s, u, params, t_s)
+    if method != "rk4":
+        raise ValueError(f"unknown integration method {method!r}; valid: 'rk4', 'euler'")
+    k1 = derivatives(s, u, params, t_s)
+    k2 = derivatives(s + 0.5 * dt * k1, u, params, t_s)
+    k3 = derivatives(s + 0.5 * dt * k2, u, params, t_s)
+    k4 = derivatives(s + dt * k3, u, params, t_s)
+    return s + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rollout(
+    state0: ArrayLike,
+    controls: ArrayLike,
+    params: CarParams,
+    dt: float,
+    t_s: float = 1.0,
+    substeps: int = 1,
+    method: str = "rk4",
+) -> np.ndarray:
+    """States at the start and after each control in ``controls`` (shape ``(N, 2)``, held for
+    ``dt`` each, integrated in ``substeps`` steps): array ``(N + 1, 6)``."""
+    u = np.asarray(controls, dtype=float)
+    if u.ndim != 2 or u.shape[1] != 2:
+        raise ValueError(f"controls must have shape (N, 2), got {u.shape}")
+    out = np.empty((len(u) + 1, 6))
+    out[0] = np.asarray(state0, dtype=float)
+    h = dt / substeps
+    s = out[0].copy()
+    for i in range(len(u)):
+        for _ in range(substeps):
+            s = step(s, u[i], params, h, t_s, method)
+        out[i + 1] = s
+    return out
