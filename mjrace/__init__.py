@@ -32,10 +32,8 @@ def __getattr__(name: str) -> Any:
 
 
 def _register_envs() -> None:
-    try:
-        from mjrace.envs import registration
-    except ImportError:  # environments not built yet
-        return
+    from mjrace.envs import registration
+
     registration.register_all()
 
 

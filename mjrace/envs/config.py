@@ -1,0 +1,151 @@
+"""Configuration of the racing environments: one dataclass tree, with overrides.
+
+``default_config()`` gives the configuration of ``HeadToHead-v0``; every environment constructor
+takes ``config=`` and keyword overrides, e.g. ``gym.make("mjrace/HeadToHead-v0",
+track="test-1", reward={"k_time": 1.0})``. Nested sections accept a dict of field overrides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from mjrace.envs.reward import RewardConfig
+from mjrace.errors import ConfigError
+from mjrace.sim.lidar import LidarConfig
+from mjrace.sim.race import RaceConfig
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What the observation holds and how it is normalised (see ``docs/envs.md``).
+
+    Attributes:
+        reference: ``"raceline"`` (e1, e2 to the racing line: the paper's method) or
+            ``"centerline"`` (the Thakkar et al. baseline, no racing line information).
+        v_scale_mps: vx and the target speed are divided by this.
+        vy_scale_mps: vy is divided by this.
+        omega_scale: yaw rate (rad/s) is divided by this.
+        e_scale_m: lateral offsets (e1, the target lane offset) are divided by this.
+        opponent_range_m: the opponent's relative position is divided by this and clipped to
+            [-1, 1] (a far or absent opponent reads as (1, 0): far ahead).
+        clip: every normalised entry is clipped to [-clip, clip] (the observation space bound).
+    """
+
+    reference: str = "raceline"
+    v_scale_mps: float = 20.0
+    vy_scale_mps: float = 5.0
+    omega_scale: float = 5.0
+    e_scale_m: float = 3.5
+    opponent_range_m: float = 20.0
+    clip: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.reference not in ("raceline", "centerline"):
+            raise ConfigError(
+                f"ObservationConfig.reference must be 'raceline' or 'centerline', got {self.reference!r}"
+            )
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Where the high-level target (lane, speed) in the observation comes from.
+
+    Attributes:
+        source: ``"raceline"`` (the racing line's offset and speed at the next checkpoint),
+            ``"planner"`` (the MCTS high-level planner) or ``"none"`` (zeros: end-to-end).
+        n_lanes: lanes per checkpoint cross-section for the planner.
+        objective: planner objective, ``"raceline"`` (ours) or ``"min_time"`` (Thakkar et al.).
+        planner_iterations: MCTS iterations per decision (deterministic budget).
+        straight_kappa: |curvature| (1/m) below which a place counts as a straight.
+    """
+
+    source: str = "raceline"
+    n_lanes: int = 5
+    objective: str = "raceline"
+    planner_iterations: int = 200
+    straight_kappa: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.source not in ("raceline", "planner", "none"):
+            raise ConfigError(
+                f"TargetConfig.source must be 'raceline', 'planner' or 'none', got {self.source!r}"
+            )
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines a racing environment.
+
+    Attributes:
+        track: registry name or TUM CSV path of the track.
+        track_scale: scale factor applied to a track file.
+        car: vehicle parameter set (name in ``assets/cars`` or a file path).
+        n_cars: cars in the race (1: time trial, 2: head to head).
+        physics_dt: physics step in seconds; ``None`` takes the car's validated default.
+        control_dt: control period in seconds (one env step).
+        t_s: curriculum parameter of the tire model (1: the real tire).
+        raceline_width_m: width the racing line keeps clear; ``None``: car width plus margin.
+        race: race rules (:class:`~mjrace.sim.race.RaceConfig`).
+        lidar: lidar settings (:class:`~mjrace.sim.lidar.LidarConfig`).
+        reward: reward weights (:class:`~mjrace.envs.reward.RewardConfig`).
+        observation: observation content and scales.
+        target: high-level target source.
+        render_width: width of rendered frames in pixels.
+        render_height: height of rendered frames in pixels.
+    """
+
+    track: str = "test-0"
+    track_scale: float = 1.0
+    car: str = "h2h"
+    n_cars: int = 2
+    physics_dt: float | None = None
+    control_dt: float = 0.02
+    t_s: float = 1.0
+    raceline_width_m: float | None = None
+    race: RaceConfig = field(default_factory=RaceConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    render_width: int = 480
+    render_height: int = 360
+
+    def __post_init__(self) -> None:
+        if self.n_cars < 1:
+            raise ConfigError(f"EnvConfig.n_cars must be >= 1, got {self.n_cars}")
+        if self.control_dt <= 0:
+            raise ConfigError(f"EnvConfig.control_dt must be positive, got {self.control_dt}")
+        if not 0.0 <= self.t_s <= 1.0:
+            raise ConfigError(f"EnvConfig.t_s must be in [0, 1], got {self.t_s}")
+
+
+_SECTIONS = {f.name for f in dataclasses.fields(EnvConfig)} - {
+    "track", "track_scale", "car", "n_cars", "physics_dt", "control_dt", "t_s",
+    "raceline_width_m", "render_width", "render_height",
+}
+
+
+def _replace(obj: Any, overrides: dict[str, Any], where: str) -> Any:
+    names = {f.name for f in dataclasses.fields(obj)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(f"unknown {where} option(s) {unknown}; valid: {sorted(names)}")
+    return dataclasses.replace(obj, **overrides)
+
+
+def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
+    """``config`` (default: :class:`EnvConfig()`) with keyword overrides applied.
+
+    A section (``race``, ``lidar``, ``reward``, ``observation``, ``target``) may be given as a
+    dataclass instance or as a dict of its fields to override.
+    """
+    cfg = config or EnvConfig()
+    top: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key in _SECTIONS and isinstance(value, dict):
+            top[key] = _replace(getattr(cfg, key), value, key)
+        else:
+            top[key] = value
+    return _replace(cfg, top, "environment")
