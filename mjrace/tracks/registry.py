@@ -1,0 +1,129 @@
+"""Named tracks: the paper's 16 training tracks, held-out test tracks and an oval.
+
+Groups:
+
+* ``"paper16"``: ``paper16-{cw|ccw}-{steep|moderate}-{0..3}`` — the paper's training set
+  (8 clockwise, 8 counter-clockwise; per side 4 steep and 4 moderate), generated with seeds
+  0-3 of each (direction, turns) class.
+* ``"test"``: ``test-0`` (ccw, steep), ``test-1`` (cw, moderate), ``test-2`` (cw, steep),
+  generated from seeds :data:`TEST_SEED_BASE` and up that no training set uses
+  (:func:`training_seeds` and :func:`check_disjoint` state and check that).
+* ``"basic"``: ``oval`` — an elliptical oval for smoke tests.
+
+Generated tracks are cached (``lru_cache``): the same name returns the same object, so treat
+tracks as immutable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from mjrace.errors import TrackError, UnknownNameError
+from mjrace.tracks.generator import generate_track, oval_track
+from mjrace.tracks.track import Track
+
+#: Seeds per (direction, turns) class in the paper16 training set.
+PAPER16_SEEDS: tuple[int, ...] = (0, 1, 2, 3)
+#: Test tracks use seeds from here on; training sets must stay below it.
+TEST_SEED_BASE: int = 1000
+
+
+@dataclass(frozen=True)
+class TrackSpec:
+    """How a registry track is made.
+
+    Attributes:
+        name: registry name.
+        group: ``"paper16"``, ``"test"`` or ``"basic"``.
+        seed: generator seed (``None`` for analytic tracks).
+        direction: ``"cw"`` or ``"ccw"``.
+        turns: ``"moderate"`` or ``"steep"`` (``None`` for analytic tracks).
+    """
+
+    name: str
+    group: str
+    seed: int | None
+    direction: str
+    turns: str | None
+
+
+def _specs() -> dict[str, TrackSpec]:
+    out: dict[str, TrackSpec] = {}
+    for direction in ("cw", "ccw"):
+        for turns in ("steep", "moderate"):
+            for i, seed in enumerate(PAPER16_SEEDS):
+                name = f"paper16-{direction}-{turns}-{i}"
+                out[name] = TrackSpec(name, "paper16", seed, direction, turns)
+    for i, (direction, turns) in enumerate((("ccw", "steep"), ("cw", "moderate"), ("cw", "steep"))):
+        name = f"test-{i}"
+        out[name] = TrackSpec(name, "test", TEST_SEED_BASE + i, direction, turns)
+    out["oval"] = TrackSpec("oval", "basic", None, "ccw", None)
+    return out
+
+
+SPECS: dict[str, TrackSpec] = _specs()
+GROUPS: tuple[str, ...] = ("paper16", "test", "basic")
+
+
+def track_names(group: str | None = None) -> list[str]:
+    """Registry names, all or of one group (``"paper16"``, ``"test"``, ``"basic"``)."""
+    if group is None:
+        return list(SPECS)
+    if group not in GROUPS:
+        raise UnknownNameError(f"unknown track group {group!r}; valid groups: {', '.join(GROUPS)}")
+    return [n for n, sp in SPECS.items() if sp.group == group]
+
+
+def training_seeds() -> set[tuple[int, str, str]]:
+    """``(seed, direction, turns)`` triples used by training groups."""
+    return {(sp.seed, sp.direction, sp.turns) for sp in SPECS.values()
+            if sp.group == "paper16" and sp.seed is not None}
+
+
+def check_disjoint() -> None:
+    """Raise TrackError if a test track shares its generator settings with a training track."""
+    train = training_seeds()
+    for sp in SPECS.values():
+        if sp.group == "test" and ((sp.seed, sp.direction, sp.turns) in train
+                                   or sp.seed is None or sp.seed < TEST_SEED_BASE):
+            raise TrackError(f"test track {sp.name!r} overlaps the training set")
+
+
+@lru_cache(maxsize=64)
+def get_track(name: str) -> Track:
+    """The registry track ``name`` (generated once, then cached).
+
+    Raises:
+        UnknownNameError: listing the valid names.
+    """
+    sp = SPECS.get(name)
+    if sp is None:
+        raise UnknownNameError(
+            f"unknown track {name!r}; valid names: {', '.join(SPECS)} (or a TUM CSV path)"
+        )
+    if sp.seed is None:
+        return oval_track(name=name)
+    assert sp.turns is not None
+    return generate_track(sp.seed, sp.direction, sp.turns, name=name)
+
+
+def load_track(name_or_path: str | Path, scale: float = 1.0) -> Track:
+    """A registry name or a TUM CSV path, optionally scaled.
+
+    A string that is not a registry name and does not look like a path (no ``.csv`` suffix, no
+    path separator, not an existing file) raises :class:`UnknownNameError` listing valid names.
+    """
+    from mjrace.tracks.io import read_tum
+
+    text = str(name_or_path)
+    if text in SPECS:
+        track = get_track(text)
+        return track if scale == 1.0 else track.scaled(scale)
+    path = Path(text)
+    if path.suffix.lower() == ".csv" or path.exists() or "/" in text or "\\" in text:
+        return read_tum(path, scale=scale)
+    raise UnknownNameError(
+        f"unknown track {text!r}; valid names: {', '.join(SPECS)} (or a TUM CSV path)"
+    )
