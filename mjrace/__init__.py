@@ -25,9 +25,9 @@ def __getattr__(name: str) -> Any:
 
         return World
     if name == "suite":
-        from mjrace import suite
+        import importlib
 
-        return suite
+        return importlib.import_module("mjrace.suite")
     raise AttributeError(f"module 'mjrace' has no attribute {name!r}")
 
 

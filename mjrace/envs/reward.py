@@ -54,6 +54,8 @@ class RewardConfig:
         k_progress: reward per metre of progress (dense shaping; 0 follows the paper).
         lane_width_m: lateral miss is measured in units of this width in ``d_tc``.
         speed_scale_mps: speed miss beyond the window is measured in units of this in ``d_tc``.
+        violation_cap: the CBF violation ``C_right^2 + C_left^2`` is capped at this value in the
+            reward, so that one bad step cannot dominate a return (and the reward is bounded).
     """
 
     k_target: float = 1.0
@@ -71,6 +73,7 @@ class RewardConfig:
     k_progress: float = 0.1
     lane_width_m: float = 1.4
     speed_scale_mps: float = 4.0
+    violation_cap: float = 100.0
 
 
 def checkpoint_distance(
@@ -120,6 +123,32 @@ def reward_terms(
     )
     brake = speed < v_target - cfg.speed_window_mps and throttle <= 0.0
     t["brake_slip"] = -(cfg.k_brake if brake else 0.0) - cfg.k_slip * (alpha_f**2 + alpha_r**2)
-    t["constraint"] = -cfg.k_constraint * violation_sq
+    t["constraint"] = -cfg.k_constraint * min(violation_sq, cfg.violation_cap)
     t["progress"] = cfg.k_progress * progress
     return t
+
+
+def reward_bounds(
+    cfg: RewardConfig, *, n_reward_rays: int, n_front: int, max_step_m: float, max_dt_s: float
+) -> tuple[float, float]:
+    """Bounds of the per-step reward: ``(lowest, highest)``.
+
+    Args:
+        n_reward_rays: number of reward rays; ``n_front`` of them are front rays.
+        max_step_m: the most progress a car can make in one control step (one checkpoint crossing
+            at most per step is assumed: checkpoints are further apart than that).
+        max_dt_s: the longest possible time between checkpoints (the race's time limit).
+    """
+    slip_max = 2.0 * np.pi**2  # each slip angle lies within (-pi, pi)
+    low = -(
+        cfg.k_time * max_dt_s
+        + cfg.k_swerve
+        + n_reward_rays * max(cfg.k_wall_hit, cfg.k_opp_1)
+        + n_front * cfg.k_opp_2
+        + cfg.k_brake
+        + cfg.k_slip * slip_max
+        + cfg.k_constraint * cfg.violation_cap
+        + cfg.k_progress * max_step_m
+    )
+    high = cfg.k_target + cfg.k_progress * max_step_m
+    return float(low), float(high)
