@@ -1,0 +1,71 @@
+"""Settings of the racing-line computation (every coefficient in one place)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class RacelineConfig:
+    """How the racing line is computed.
+
+    Attributes:
+        step_m: spacing of the uniform resampling of the centerline on which the offsets live
+            (m). ``None``: ``length / target_points`` clamped to ``[min_step_m, max_step_m]``.
+        target_points: number of samples aimed at when ``step_m`` is ``None``.
+        min_step_m: smallest automatic step (m).
+        max_step_m: largest automatic step (m).
+        width_margin_m: margin added to the car's width when no width is given (m); the line
+            then keeps ``(car width + margin) / 2`` from each boundary.
+        boundary_tolerance_m: extra clearance kept inside the corridor at the samples, so that
+            the spline between samples does not cross the boundary (m).
+        max_iterations: re-linearisations of the curvature (QP solves) at most.
+        curvature_tol: convergence: the largest gap between the linearised and the true
+            curvature of the new line, relative to the line's largest curvature.
+        offset_tol_m: convergence: the largest change of the offsets between iterations (m).
+        fail_curvature_tol: if after ``max_iterations`` the curvature gap is still above this
+            (relative) value the solve is declared not converged and an error is raised.
+        trust_region_m: largest change of an offset in one iteration (m); ``None``: a quarter of
+            the mean corridor width. Keeps the Gauss-Newton steps inside the region where the
+            linearisation holds.
+        regularisation: weight of ``sum(alpha^2)`` relative to the (normalised) curvature term;
+            makes straights (where every straight line has zero curvature) well posed.
+        osqp_eps_abs: OSQP absolute tolerance.
+        osqp_eps_rel: OSQP relative tolerance.
+        osqp_max_iter: OSQP iteration cap.
+        active_set_polish: refine each OSQP solution exactly with a primal-dual active-set
+            step (sparse direct solves); OSQP alone converges slowly on this ill-conditioned QP.
+        polish_max_iter: active-set updates at most in that refinement.
+        min_time: run the minimum-time refinement (see :mod:`mjrace.raceline.mintime`).
+        min_time_weights: weights of the path-length term tried by the refinement, relative to
+            the curvature term (both normalised); the best lap time wins.
+        min_time_refine_steps: golden-section steps on ``log(weight)`` around the best grid value.
+        output_step_m: spacing of the output arrays (``s, xy, psi, kappa, vx, ax``); ``None``:
+            the QP step.
+        v_min_mps: smallest speed kept in the speed profile (guards the lap time at standstill).
+    """
+
+    step_m: float | None = None
+    target_points: int = 1500
+    min_step_m: float = 0.25
+    max_step_m: float = 3.0
+    width_margin_m: float = 0.2
+    boundary_tolerance_m: float = 0.0
+    max_iterations: int = 20
+    curvature_tol: float = 0.01
+    offset_tol_m: float = 1e-3
+    fail_curvature_tol: float = 0.2
+    trust_region_m: float | None = None
+    regularisation: float = 1e-6
+    osqp_eps_abs: float = 1e-3
+    osqp_eps_rel: float = 1e-3
+    osqp_max_iter: int = 20000
+    active_set_polish: bool = True
+    polish_max_iter: int = 8
+    min_time: bool = True
+    min_time_weights: tuple[float, ...] = field(
+        default=(1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
+    )
+    min_time_refine_steps: int = 3
+    output_step_m: float | None = None
+    v_min_mps: float = 0.1

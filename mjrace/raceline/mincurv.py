@@ -1,0 +1,301 @@
+"""Minimum-curvature racing line as a sequence of sparse QPs (after Heilmeier et al. 2020).
+
+The centerline is resampled at a uniform step into points ``r_i`` with left normals ``n_i``
+(``i = 0..N-1``, periodic). The racing line is ``p_i = r_i + alpha_i n_i``; the unknowns are the
+lateral offsets ``alpha`` (``> 0`` left), bounded by the corridor
+
+    -w_right(s_i) + w/2 <= alpha_i <= w_left(s_i) - w/2
+
+where ``w`` is the width kept clear (car width plus margin). With the periodic central
+differences ``p'_i = (p_{i+1} - p_{i-1}) / 2`` and ``p''_i = p_{i+1} - 2 p_i + p_{i-1}`` (the
+parameter is the sample index, so no arc-length assumption is made) the curvature of the line is
+
+    kappa_i(alpha) = (x'_i y''_i - y'_i x''_i) / (x'_i^2 + y'_i^2)^(3/2).
+
+Heilmeier's QP linearises ``kappa`` around the centerline by freezing the first derivatives.
+We linearise fully (Gauss-Newton): ``kappa(alpha) ~ kappa(alpha_k) + J_k (alpha - alpha_k)``
+with the exact, tri-diagonal (periodic) Jacobian ``J_k``, and solve
+
+    min_alpha  |kappa_k + J_k (alpha - alpha_k)|^2 / c_k + rho |alpha|^2
+               + eps |segments(alpha)|^2 / c_l
+    s.t.       corridor bounds,  |alpha - alpha_k| <= trust region
+
+then re-linearise at the new line until the gap between the linearised and the true curvature
+of the new line (the *curvature error*) is small. ``c_k`` and ``c_l`` normalise the two terms.
+``eps = 0`` is the minimum-curvature line; ``eps > 0`` adds the (exactly quadratic) sum of
+squared segment lengths, the shortest-path term of Braghin et al. 2008, used by the minimum-time
+refinement. All matrices are sparse and banded; OSQP (through qpsolvers) solves each QP in
+milliseconds for a few thousand points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from qpsolvers import solve_qp
+
+from mjrace.errors import RacelineError
+from mjrace.raceline.config import RacelineConfig
+from mjrace.tracks.track import Track
+
+
+@dataclass
+class Corridor:
+    """The resampled centerline and the bounds of the offsets.
+
+    Attributes:
+        s: ``(N,)`` centerline arc lengths of the samples (uniform step).
+        step: the step (m).
+        ref: ``(N, 2)`` centerline points.
+        normal: ``(N, 2)`` left unit normals.
+        lb: ``(N,)`` lower bound of the offset (right side, negative).
+        ub: ``(N,)`` upper bound of the offset (left side).
+        width: the width kept clear (m).
+    """
+
+    s: np.ndarray
+    step: float
+    ref: np.ndarray
+    normal: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    width: float
+
+    def points(self, alpha: np.ndarray) -> np.ndarray:
+        """Racing-line points ``r + alpha n``."""
+        return self.ref + alpha[:, None] * self.normal
+
+
+@dataclass
+class SolveResult:
+    """Offsets and diagnostics of one (iterated) solve.
+
+    Attributes:
+        alpha: ``(N,)`` offsets.
+        iterations: QP solves done.
+        curvature_error: last gap between linearised and true curvature (1/m).
+        solve_time_s: wall time of the solves.
+    """
+
+    alpha: np.ndarray
+    iterations: int
+    curvature_error: float
+    solve_time_s: float
+
+
+def auto_step(track: Track, config: RacelineConfig) -> float:
+    """The resampling step: ``config.step_m`` or ``length / target_points`` clamped."""
+    if config.step_m is not None:
+        if not config.step_m > 0:
+            raise RacelineError(f"step_m must be positive, got {config.step_m}")
+        return float(config.step_m)
+    return float(np.clip(track.length / config.target_points, config.min_step_m, config.max_step_m))
+
+
+def build_corridor(track: Track, width: float, config: RacelineConfig) -> Corridor:
+    """Resample the centerline and bound the offsets; fail where the track is too narrow."""
+    if not (np.isfinite(width) and width >= 0):
+        raise RacelineError(f"width to keep clear must be >= 0, got {width}")
+    step = auto_step(track, config)
+    n = max(8, int(round(track.length / step)))
+    s = np.linspace(0.0, track.length, n, endpoint=False)
+    half = 0.5 * width + config.boundary_tolerance_m
+    lb = -track.width_right(s) + half
+    ub = track.width_left(s) - half
+    bad = lb > ub
+    if np.any(bad):
+        i = int(np.argmin(ub - lb))
+        total = track.width_left(s[i]) + track.width_right(s[i])
+        n_bad = int(bad.sum())
+        raise RacelineError(
+            f"track {track.name!r} is narrower than the width to keep clear ({width:.3g} m) at "
+            f"{n_bad} of {n} places, narrowest at s = {s[i]:.1f} m (track width {total:.3g} m)"
+        )
+    return Corridor(s, track.length / n, track.xy(s), track.normal(s), lb, ub, float(width))
+
+
+def _derivs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    nxt = np.roll(p, -1, axis=0)
+    prv = np.roll(p, 1, axis=0)
+    return 0.5 * (nxt - prv), nxt - 2.0 * p + prv
+
+
+def discrete_curvature(p: np.ndarray) -> np.ndarray:
+    """Curvature of a closed polyline by periodic central differences (sample-index parameter)."""
+    d1, d2 = _derivs(p)
+    num = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    return num / np.maximum(np.sum(d1 * d1, axis=1), 1e-300) ** 1.5
+
+
+def curvature_jacobian(p: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix]:
+    """Curvature of the closed polyline ``p`` and its Jacobian w.r.t. offsets along ``normal``.
+
+    Row ``i`` depends on ``alpha_{i-1}, alpha_i, alpha_{i+1}`` only (periodic tri-diagonal).
+    """
+    n = len(p)
+    d1, d2 = _derivs(p)
+    xp, yp = d1[:, 0], d1[:, 1]
+    xpp, ypp = d2[:, 0], d2[:, 1]
+    q = np.maximum(xp * xp + yp * yp, 1e-300)
+    den = q**1.5
+    kappa = (xp * ypp - yp * xpp) / den
+    rows, cols, vals = [], [], []
+    i = np.arange(n)
+    for k, c1, c2 in ((-1, -0.5, 1.0), (0, 0.0, -2.0), (1, 0.5, 1.0)):
+        j = (i + k) % n
+        nx, ny = normal[j, 0], normal[j, 1]
+        dxp, dyp = c1 * nx, c1 * ny
+        dxpp, dypp = c2 * nx, c2 * ny
+        dnum = dxp * ypp + xp * dypp - dyp * xpp - yp * dxpp
+        dq = 2.0 * (xp * dxp + yp * dyp)
+        rows.append(i)
+        cols.append(j)
+        vals.append(dnum / den - 1.5 * kappa * dq / q)
+    jac = sp.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+    return kappa, jac
+
+
+def _segment_operator(corr: Corridor) -> tuple[sp.csc_matrix, np.ndarray]:
+    """Linear map ``alpha -> segment vectors`` (2N): ``seg = L alpha + l0``."""
+    n = len(corr.s)
+    i = np.arange(n)
+    j = (i + 1) % n
+    nx, ny = corr.normal[:, 0], corr.normal[:, 1]
+    rows = np.concatenate([i, i, i + n, i + n])
+    cols = np.concatenate([j, i, j, i])
+    vals = np.concatenate([nx[j], -nx[i], ny[j], -ny[i]])
+    lmat = sp.csc_matrix((vals, (rows, cols)), shape=(2 * n, n))
+    d = np.roll(corr.ref, -1, axis=0) - corr.ref
+    return lmat, np.concatenate([d[:, 0], d[:, 1]])
+
+
+def polish_box_qp(
+    pmat: sp.spmatrix, qvec: np.ndarray, lb: np.ndarray, ub: np.ndarray, x0: np.ndarray,
+    max_iter: int,
+) -> np.ndarray | None:
+    """Exact solution of ``min 1/2 x^T P x + q^T x`` on the box ``lb <= x <= ub`` by the
+    primal-dual active-set method (Hintermueller, Ito and Kunisch 2002) started from ``x0``.
+
+    OSQP (first-order ADMM) reaches the right active set quickly but converges slowly on the
+    ill-conditioned curvature Hessian (its smooth modes have eigenvalues ~ N^-4). Given the set,
+    the optimum is one sparse banded linear solve; a few active-set updates fix a wrong guess.
+    Returns ``None`` when the active set does not settle in ``max_iter`` updates (the caller
+    keeps OSQP's solution).
+    """
+    pm = sp.csr_matrix(pmat)
+    c = float(np.mean(pm.diagonal()))
+    x = np.clip(x0, lb, ub)
+    lam = pm @ x + qvec
+    act_l = lam + c * (lb - x) > 0
+    act_u = lam + c * (ub - x) < 0
+    for _ in range(max_iter):
+        free = ~(act_l | act_u)
+        x = np.where(act_l, lb, np.where(act_u, ub, 0.0))
+        idx = np.flatnonzero(free)
+        if len(idx):
+            rhs = -qvec[idx] - pm[idx] @ x
+            sub = pm[idx][:, idx].tocsc()
+            x[idx] = spla.spsolve(sub, rhs)
+        lam = pm @ x + qvec
+        lam[free] = 0.0
+        new_l = lam + c * (lb - x) > 0
+        new_u = lam + c * (ub - x) < 0
+        if np.array_equal(new_l, act_l) and np.array_equal(new_u, act_u):
+            if np.all(np.isfinite(x)):
+                return np.clip(x, lb, ub)
+            return None
+        act_l, act_u = new_l, new_u
+    return None
+
+
+class MinCurvatureSolver:
+    """Iterated sparse QP for the offsets on one corridor (reusable for several weights)."""
+
+    def __init__(self, corridor: Corridor, config: RacelineConfig) -> None:
+        self.corr = corridor
+        self.cfg = config
+        self.n = len(corridor.s)
+        self._lmat, self._l0 = _segment_operator(corridor)
+        self._ltl = (self._lmat.T @ self._lmat).tocsc()
+        self._ltl0 = self._lmat.T @ self._l0
+        self._c_l = float(np.mean(self._ltl.diagonal()))
+        corridor_w = corridor.ub - corridor.lb
+        tr = config.trust_region_m
+        self.trust = float(0.25 * np.mean(corridor_w + corridor.width) if tr is None else tr)
+        if not self.trust > 0:
+            raise RacelineError(f"trust_region_m must be positive, got {tr}")
+        _, jac0 = curvature_jacobian(corridor.ref, corridor.normal)
+        self._c_k = float(np.mean(jac0.multiply(jac0).sum(axis=0)))
+
+    def solve(self, length_weight: float = 0.0, alpha0: np.ndarray | None = None) -> SolveResult:
+        """Iterate QPs from ``alpha0`` (default: the centerline) until convergence.
+
+        Raises:
+            RacelineError: the QP has no solution, or the iteration does not converge (names the
+                place along the track where the curvature error is largest).
+        """
+        corr, cfg = self.corr, self.cfg
+        t0 = time.perf_counter()
+        alpha = np.zeros(self.n) if alpha0 is None else np.clip(alpha0, corr.lb, corr.ub)
+        reg = cfg.regularisation * sp.identity(self.n, format="csc")
+        err = np.inf
+        err_vec = np.zeros(self.n)
+        it = 0
+        for it in range(1, cfg.max_iterations + 1):
+            p = corr.points(alpha)
+            kappa, jac = curvature_jacobian(p, corr.normal)
+            c = kappa - jac @ alpha
+            pmat = (jac.T @ jac) / self._c_k + reg
+            qvec = (jac.T @ c) / self._c_k
+            if length_weight > 0:
+                pmat = pmat + (length_weight / self._c_l) * self._ltl
+                qvec = qvec + (length_weight / self._c_l) * self._ltl0
+            lb = np.maximum(corr.lb, alpha - self.trust)
+            ub = np.minimum(corr.ub, alpha + self.trust)
+            x = solve_qp(
+                sp.csc_matrix(2.0 * pmat),
+                2.0 * qvec,
+                lb=lb,
+                ub=ub,
+                initvals=alpha,
+                solver="osqp",
+                eps_abs=cfg.osqp_eps_abs,
+                eps_rel=cfg.osqp_eps_rel,
+                max_iter=cfg.osqp_max_iter,
+                polish=True,
+                verbose=False,
+            )
+            if x is None or not np.all(np.isfinite(x)):
+                i = int(np.argmin(corr.ub - corr.lb))
+                raise RacelineError(
+                    f"racing-line QP did not converge at iteration {it} (OSQP found no solution); "
+                    f"tightest corridor at s = {corr.s[i]:.1f} m "
+                    f"({corr.ub[i] - corr.lb[i]:.3g} m of room)"
+                )
+            if cfg.active_set_polish:
+                xp = polish_box_qp(pmat, qvec, lb, ub, x, cfg.polish_max_iter)
+                x = x if xp is None else xp
+            x = np.clip(x, corr.lb, corr.ub)
+            k_true = discrete_curvature(corr.points(x))
+            err_vec = np.abs(k_true - (c + jac @ x))
+            k_scale = max(float(np.max(np.abs(k_true))), 1e-12)
+            err = float(np.max(err_vec))
+            step = float(np.max(np.abs(x - alpha)))
+            alpha = x
+            if err <= cfg.curvature_tol * k_scale or step <= cfg.offset_tol_m:
+                break
+        else:
+            k_scale = max(float(np.max(np.abs(discrete_curvature(corr.points(alpha))))), 1e-12)
+            if err > cfg.fail_curvature_tol * k_scale:
+                i = int(np.argmax(err_vec))
+                raise RacelineError(
+                    f"racing-line iteration did not converge in {cfg.max_iterations} QP solves: "
+                    f"curvature error {err:.3g} 1/m (largest at s = {corr.s[i]:.1f} m)"
+                )
+        return SolveResult(alpha, it, err, time.perf_counter() - t0)

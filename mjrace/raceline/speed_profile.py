@@ -1,0 +1,175 @@
+"""Friction-limited speed profile along a path: the classic forward-backward pass.
+
+Given arc lengths ``s_i`` and curvatures ``kappa_i`` of a closed (or open) path and a g-g-v
+diagram, the speed profile is the fastest ``v(s)`` such that at every point
+
+* the lateral acceleration ``v^2 |kappa|`` is within ``a_lat_max(v)``, and
+* the longitudinal acceleration ``a_x = d(v^2/2)/ds`` is within the ellipse
+  ``|a_x| <= a_x,max(v) sqrt(1 - (v^2 kappa / a_lat_max(v))^2)`` (``a_long_accel`` when speeding
+  up, ``a_long_brake`` when slowing down), and ``v <= v_max``.
+
+It is computed as ``v = min(v_lim, v_fwd, v_bwd)``: ``v_lim`` from the lateral limit alone, the
+forward pass integrating the largest acceleration from the slowest point, the backward pass
+integrating the largest deceleration backwards. On a closed loop both passes start at the point
+of lowest ``v_lim`` (whose speed can be no higher than that, so the passes give an upper bound
+that is reached) and run once round the loop.
+
+The lap time assumes a constant acceleration on each segment:
+``dt_i = 2 ds_i / (v_i + v_{i+1})``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mjrace.errors import RacelineError
+from mjrace.raceline.ggv import GGV
+
+
+def lateral_speed_limit(kappa: np.ndarray, ggv: GGV, iterations: int = 30) -> np.ndarray:
+    """Highest speed with ``v^2 |kappa| <= a_lat_max(v)`` and ``v <= v_max`` at each point.
+
+    Solved by bisection on ``v`` (vectorised), which works for any tabulated ``a_lat_max(v)``.
+    """
+    k = np.abs(np.asarray(kappa, dtype=float))
+    lo = np.zeros_like(k)
+    hi = np.full_like(k, ggv.v_max)
+    ok_hi = hi * hi * k <= ggv.a_lat_max(hi)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        ok = mid * mid * k <= ggv.a_lat_max(mid)
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    return np.where(ok_hi, ggv.v_max, lo)
+
+
+def _pass(v_cap: np.ndarray, kappa: np.ndarray, ds: np.ndarray, ggv: GGV, accel: bool) -> None:
+    """One forward pass in place over ``v_cap`` (the backward pass is a forward pass on reversed
+    arrays with the braking limit). ``ds[i]`` is the distance from point i to point i+1."""
+    grid = ggv.v_grid
+    lat_t = ggv.a_lat
+    long_t = ggv.a_accel if accel else ggv.a_brake
+    n = len(v_cap)
+    v = float(v_cap[0])
+    for i in range(n - 1):
+        vi = v
+        a_lat_max = float(np.interp(vi, grid, lat_t))
+        a_long = float(np.interp(vi, grid, long_t))
+        ratio = vi * vi * abs(kappa[i]) / a_lat_max
+        a = a_long * math.sqrt(1.0 - ratio * ratio) if ratio < 1.0 else 0.0
+        v_next = math.sqrt(vi * vi + 2.0 * a * ds[i])
+        cap = v_cap[i + 1]
+        v = v_next if v_next < cap else cap
+        v_cap[i + 1] = v
+
+
+def speed_profile(
+    s: np.ndarray,
+    kappa: np.ndarray,
+    ggv: GGV,
+    closed: bool = True,
+    v_start: float | None = None,
+    length: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fastest speed profile along a path under a g-g-v limit.
+
+    Args:
+        s: ``(N,)`` increasing arc lengths (m), endpoint excluded on a closed loop.
+        kappa: ``(N,)`` signed curvature (1/m).
+        ggv: the g-g-v limit.
+        closed: a closed loop (periodic) or an open path.
+        v_start: for an open path, the speed at ``s[0]`` (default: as fast as allowed).
+        length: loop length of a closed path; default ``s[-1] + (s[-1] - s[-2])`` (uniform
+            spacing).
+
+    Returns:
+        ``(vx, ax)``: speed (m/s) and longitudinal acceleration (m/s^2) at each point; ``ax[i]`` is
+        the constant acceleration of the segment from point i to point i+1 (to point 0 for the
+        last point of a closed loop).
+    """
+    s = np.asarray(s, dtype=float)
+    if closed:
+        if length is None:
+            length = float(s[-1] + (s[-1] - s[-2])) if len(s) > 1 else 0.0
+        return speed_profile_closed(s, kappa, ggv, length)
+    return _speed_profile_open(s, np.asarray(kappa, dtype=float), ggv, v_start)
+
+
+def speed_profile_closed(
+    s: np.ndarray, kappa: np.ndarray, ggv: GGV, length: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`speed_profile` on a closed loop of total length ``length`` (``s`` without the
+    endpoint)."""
+    s = np.asarray(s, dtype=float)
+    kappa = np.asarray(kappa, dtype=float)
+    n = len(s)
+    if n < 3 or len(kappa) != n:
+        raise RacelineError(f"speed profile needs >= 3 points and matching kappa, got {n}")
+    ds = np.diff(np.append(s, length))
+    if np.any(ds <= 0):
+        bad = int(np.argmax(ds <= 0))
+        raise RacelineError(f"speed profile: arc length not increasing at s = {s[bad]:.2f} m")
+    v_lim = lateral_speed_limit(kappa, ggv)
+    i0 = int(np.argmin(v_lim))
+    order = np.roll(np.arange(n), -i0)
+    # Unrolled loop: points i0, i0+1, ..., i0-1, i0 (n + 1 points).
+    idx = np.append(order, i0)
+    k_u = kappa[idx]
+    ds_u = ds[order]
+    cap = v_lim[idx].copy()
+    _pass(cap, k_u, ds_u, ggv, accel=True)
+    # Backward: reverse the unrolled arrays; segment j of the reversed path is segment
+    # n - 1 - j of the forward one.
+    rev = cap[::-1].copy()
+    _pass(rev, k_u[::-1], ds_u[::-1], ggv, accel=False)
+    v_u = rev[::-1]
+    v = np.empty(n)
+    v[order] = v_u[:-1]
+    v[i0] = min(v_u[0], v_u[-1])
+    v_next = np.roll(v, -1)
+    ax = (v_next**2 - v**2) / (2.0 * ds)
+    return v, ax
+
+
+def _speed_profile_open(
+    s: np.ndarray, kappa: np.ndarray, ggv: GGV, v_start: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    n = len(s)
+    if n < 2 or len(kappa) != n:
+        raise RacelineError(f"speed profile needs >= 2 points and matching kappa, got {n}")
+    ds = np.diff(s)
+    if np.any(ds <= 0):
+        bad = int(np.argmax(ds <= 0))
+        raise RacelineError(f"speed profile: arc length not increasing at s = {s[bad]:.2f} m")
+    cap = lateral_speed_limit(kappa, ggv)
+    if v_start is not None:
+        cap[0] = min(cap[0], float(v_start))
+    _pass(cap, kappa, ds, ggv, accel=True)
+    rev = cap[::-1].copy()
+    _pass(rev, kappa[::-1], ds[::-1], ggv, accel=False)
+    v = rev[::-1]
+    ax = np.append((v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds), 0.0)
+    return v, ax
+
+
+def lap_time(s: np.ndarray, vx: np.ndarray, length: float | None = None) -> float:
+    """Time to drive the path at speeds ``vx`` (constant acceleration between points).
+
+    Args:
+        s: ``(N,)`` arc lengths (endpoint excluded on a closed loop).
+        vx: ``(N,)`` speeds (m/s), all positive.
+        length: loop length for a closed path (adds the closing segment ``N-1 -> 0``); ``None``
+            for an open path.
+    """
+    s = np.asarray(s, dtype=float)
+    v = np.asarray(vx, dtype=float)
+    if np.any(v <= 0):
+        bad = int(np.argmax(v <= 0))
+        raise RacelineError(f"lap time: speed not positive at s = {s[bad]:.2f} m")
+    if length is None:
+        ds = np.diff(s)
+        return float(np.sum(2.0 * ds / (v[:-1] + v[1:])))
+    ds = np.diff(np.append(s, length))
+    return float(np.sum(2.0 * ds / (v + np.roll(v, -1))))
