@@ -1,0 +1,246 @@
+"""Run one race between agents, with metrics, an optional video and a results table.
+
+:func:`run_race` is what ``mjrace race`` calls and what tournaments repeat. Per car it reports
+the paper's metrics (finishing position, lap times, wall collisions, opponent collisions from
+behind, mean lateral distance from the racing line) and Thakkar et al.'s per-race log fields
+(best and last lap, total time, laps completed, collisions, illegal lane changes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjrace.control.agent import AgentContext, AgentObservation, make_agent
+from mjrace.envs.config import EnvConfig, make_config
+from mjrace.envs.core import RaceCore
+from mjrace.errors import MjraceError
+
+#: Keys of each car's entry in the JSON results (the issue's contract).
+RESULT_KEYS = (
+    "agent", "position", "total_time_s", "best_lap_s", "mean_lap_s", "laps_completed",
+    "wall_collisions", "opponent_collisions_from_behind", "mean_raceline_distance_m",
+    "illegal_lane_changes",
+)
+
+
+@dataclass(frozen=True)
+class RaceSetup:
+    """One race.
+
+    Attributes:
+        track: registry name or TUM CSV path.
+        scale: scale factor of a track file.
+        car: vehicle parameter set of every car.
+        agents: agent names, one per car (car 0 first).
+        laps: laps to race.
+        seed: seed of the start sides and of every random choice.
+        time_limit_factor: the race is stopped after this many times the racing line's lap time
+            per lap (plus ``time_limit_extra_s``), so that a broken agent cannot hang a
+            tournament.
+        time_limit_extra_s: see ``time_limit_factor``.
+        n_lanes: lanes per checkpoint for counting illegal lane changes.
+        straight_kappa: |curvature| (1/m) under which a checkpoint counts as on a straight.
+        env_overrides: further :class:`~mjrace.envs.config.EnvConfig` overrides.
+    """
+
+    track: str = "test-0"
+    scale: float = 1.0
+    car: str = "h2h"
+    agents: tuple[str, ...] = ("mcts-lqr", "lqr")
+    laps: int = 3
+    seed: int = 0
+    time_limit_factor: float = 3.0
+    time_limit_extra_s: float = 20.0
+    n_lanes: int = 5
+    straight_kappa: float = 0.02
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """The race video.
+
+    Attributes:
+        width: frame width in pixels.
+        height: frame height in pixels.
+        fps: frames per second of the video (frames are taken every ``1 / fps`` s of race time).
+        camera: ``"tv"`` (follows the leader), ``"chase"`` (car 0's chase camera) or ``"overhead"``.
+    """
+
+    width: int = 640
+    height: int = 360
+    fps: int = 25
+    camera: str = "tv"
+
+
+def check_video_path(path: str | os.PathLike) -> Path:
+    """Fail before the race if the video cannot be written there."""
+    p = Path(path)
+    if p.suffix.lower() != ".mp4":
+        raise MjraceError(f"video path {str(p)!r} must end in .mp4")
+    if not p.parent.exists() and str(p.parent) not in ("", "."):
+        raise MjraceError(f"video folder {str(p.parent)!r} does not exist")
+    if p.parent.exists() and not os.access(p.parent, os.W_OK):
+        raise MjraceError(f"video folder {str(p.parent)!r} is not writable")
+    return p
+
+
+class _LaneCounter:
+    """Counts lane changes between consecutive checkpoints that lie on straights."""
+
+    def __init__(self, core: RaceCore, n_lanes: int, straight_kappa: float) -> None:
+        track = core.track
+        s = core.race.checkpoint_s
+        self.wl = track.width_left(s)
+        self.wr = track.width_right(s)
+        self.n_lanes = n_lanes
+        kappa = np.abs(track.curvature(track.sample(0.5)))
+        s_dense = track.sample(0.5)
+        # A checkpoint is on a straight when the segment before it is straight.
+        seg = np.searchsorted(s, s_dense, side="right") - 1
+        max_k = np.zeros(len(s))
+        np.maximum.at(max_k, seg, kappa)
+        self.straight = np.roll(max_k, -1) < straight_kappa
+        self.last_lane = [None] * core.n_cars
+        self.count = np.zeros(core.n_cars, dtype=int)
+
+    def lane(self, k: int, e: float) -> int:
+        frac = (e + self.wr[k]) / (self.wl[k] + self.wr[k])
+        return int(np.clip(math.floor(frac * self.n_lanes), 0, self.n_lanes - 1))
+
+    def update(self, i: int, checkpoint_index: int, e: float) -> None:
+        k = checkpoint_index % len(self.straight)
+        lane = self.lane(k, e)
+        prev = self.last_lane[i]
+        if prev is not None and lane != prev and self.straight[k]:
+            self.count[i] += 1
+        self.last_lane[i] = lane
+
+
+def run_race(
+    setup: RaceSetup,
+    video: str | os.PathLike | None = None,
+    video_config: VideoConfig | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Race ``setup.agents`` against each other; returns the results dict.
+
+    The dict holds ``track``, ``car``, ``laps``, ``seed``, ``winner`` (agent name or None),
+    ``start_sides`` and ``cars`` (one entry per car with :data:`RESULT_KEYS` and more).
+    """
+    if video is not None:
+        video = check_video_path(video)
+    agents = [make_agent(name) for name in setup.agents]
+    n = len(agents)
+    base = make_config(EnvConfig(), track=setup.track, track_scale=setup.scale, car=setup.car, n_cars=n)
+    cfg = make_config(base, **setup.env_overrides) if setup.env_overrides else base
+    core = RaceCore(cfg)
+    lap_est = getattr(core.raceline, "lap_time", None) or core.track.length / 5.0
+    max_time = setup.laps * lap_est * setup.time_limit_factor + setup.time_limit_extra_s
+    import dataclasses
+
+    core.race.config = dataclasses.replace(cfg.race, laps=setup.laps, max_time_s=max_time)
+    core.reset(seed=setup.seed)
+    for i, agent in enumerate(agents):
+        agent.reset(
+            AgentContext(
+                track=core.track, car=core.car, index=i, raceline=core.raceline,
+                control_dt=core.dt, n_cars=n, extras={"core": core},
+            ),
+            seed=setup.seed + i,
+        )
+    lanes = _LaneCounter(core, setup.n_lanes, setup.straight_kappa)
+    recorder = None
+    if video is not None:
+        from mjrace.render.video import RaceRecorder
+
+        recorder = RaceRecorder(core, Path(video), video_config or VideoConfig(), list(setup.agents))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=setup.laps, desc=f"race {'-'.join(setup.agents)}", unit="lap", leave=False)
+    shown = 0
+    actions = np.zeros((n, 2))
+    try:
+        while not core.race.finished:
+            states = core.world.car_states()
+            s_all = np.array([r.progress for r in core.race.records])
+            for i, agent in enumerate(agents):
+                ob = AgentObservation(
+                    states=states, index=i, time=core.race.time, s=s_all,
+                    vector=core.observations[i].copy(), target=core.target_values[i].copy(),
+                    lidar=core.lidar.ranges[i].copy(),
+                )
+                actions[i] = agent.act(ob)
+            before = [r.checkpoints_passed for r in core.race.records]
+            core.step(actions)
+            for i, rec in enumerate(core.race.records):
+                if rec.checkpoints_passed != before[i]:
+                    lanes.update(i, rec.checkpoints_passed, rec.e)
+            if recorder is not None:
+                recorder.maybe_capture()
+            if bar is not None:
+                lead = max(r.laps_completed for r in core.race.records)
+                if lead > shown:
+                    bar.update(lead - shown)
+                    shown = lead
+    finally:
+        if bar is not None:
+            bar.close()
+        if recorder is not None:
+            recorder.close()
+    core.race.finalize_positions()
+    cars = []
+    for i, rec in enumerate(core.race.records):
+        entry = {"agent": setup.agents[i], **rec.summary(), "illegal_lane_changes": int(lanes.count[i])}
+        entry["start_side"] = "left" if core.start_sides[i] > 0 else "right"
+        cars.append(entry)
+    winner = core.race.winner
+    result = {
+        "track": setup.track,
+        "car": setup.car,
+        "laps": setup.laps,
+        "seed": setup.seed,
+        "raceline_lap_time_s": lap_est,
+        "winner": None if winner is None else setup.agents[winner],
+        "winner_index": winner,
+        "cars": cars,
+    }
+    core.close()
+    return result
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """A plain-text results table, one row per car."""
+    cols = [
+        ("pos", "position", "{}"), ("agent", "agent", "{}"), ("total s", "total_time_s", "{:.2f}"),
+        ("best lap", "best_lap_s", "{:.2f}"), ("mean lap", "mean_lap_s", "{:.2f}"),
+        ("laps", "laps_completed", "{}"), ("wall", "wall_collisions", "{}"),
+        ("opp behind", "opponent_collisions_from_behind", "{}"),
+        ("d raceline m", "mean_raceline_distance_m", "{:.2f}"),
+        ("illegal lc", "illegal_lane_changes", "{}"), ("end", "end_reason", "{}"),
+    ]
+    rows = [[h for h, _, _ in cols]]
+    for car in sorted(result["cars"], key=lambda c: c["position"] or 99):
+        rows.append([("-" if car[k] is None else f.format(car[k])) for _, k, f in cols])
+    widths = [max(len(r[c]) for r in rows) for c in range(len(cols))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    head = f"track {result['track']}  car {result['car']}  laps {result['laps']}  seed {result['seed']}"
+    return head + "\n" + "\n".join(lines)
+
+
+def write_json_atomic(path: str | os.PathLike, data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` through a temporary file and a rename."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, p)
