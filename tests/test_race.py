@@ -1,0 +1,154 @@
+"""Race bookkeeping on synthetic trajectories (no physics): checkpoints, laps, collisions, ends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjrace.errors import ConfigError
+from mjrace.sim.race import EndReason, Race, RaceConfig
+from mjrace.tracks import Track
+
+
+@pytest.fixture(scope="module")
+def oval() -> Track:
+    th = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    return Track(np.c_[40 * np.cos(th), 25 * np.sin(th)], 3.5, 3.5, name="oval")
+
+
+def _states_at(track: Track, s, e, speed=10.0) -> np.ndarray:
+    s = np.atleast_1d(np.asarray(s, float))
+    e = np.atleast_1d(np.asarray(e, float))
+    xy = track.to_cartesian(s, e)
+    yaw = track.heading(s)
+    st = np.zeros((len(s), 6))
+    st[:, :2] = xy
+    st[:, 2] = yaw
+    st[:, 3] = speed
+    return st
+
+
+def _drive(race: Race, track: Track, speeds, dt=0.02, steps=100000, e=None):
+    """Move every car along the centerline at constant speed until the race ends."""
+    n = race.n_cars
+    s = np.array([r.s for r in race.records])
+    e = np.zeros(n) if e is None else np.asarray(e, float)
+    for _ in range(steps):
+        s = s + np.asarray(speeds) * dt
+        race.update(_states_at(track, s, e), dt, np.zeros(n, bool), np.zeros((n, n), bool))
+        if race.finished:
+            break
+    return race
+
+
+def test_laps_and_lap_times_match_constant_speed(oval):
+    race = Race(oval, 2, RaceConfig(laps=2, random_start_side=False, checkpoint_spacing_m=10.0))
+    poses, sides = race.grid_poses()
+    assert sides.tolist() == [1.0, -1.0]
+    race.reset(_states_at(oval, [0.0, 0.0], [1.5, -1.5]))
+    _drive(race, oval, [10.0, 8.0], e=[1.5, -1.5])
+    r0, r1 = race.records
+    assert r0.laps_completed == 2 and r1.laps_completed == 2
+    # Laps are measured on the centerline: L / v (to one control step).
+    assert r0.lap_times[0] == pytest.approx(oval.length / 10.0, abs=0.03)
+    assert r1.lap_times[1] == pytest.approx(oval.length / 8.0, abs=0.03)
+    assert race.finish_order == [0, 1] and race.winner == 0
+    assert r0.position == 1 and r1.position == 2
+    assert r0.end_reason == EndReason.FINISHED
+    assert r0.checkpoints_passed == 2 * race.n_checkpoints
+
+
+def test_race_ends_with_winner_when_not_finish_all(oval):
+    race = Race(oval, 2, RaceConfig(laps=1, finish_all=False, random_start_side=False))
+    race.reset(_states_at(oval, [0.0, 0.0], [1.5, -1.5]))
+    _drive(race, oval, [10.0, 5.0], e=[1.5, -1.5])
+    assert race.finished and race.winner == 0
+    assert race.records[1].laps_completed == 0
+    order = race.finalize_positions()
+    assert order == [0, 1] and race.records[1].position == 2
+
+
+def test_grid_side_is_random_with_equal_chance(oval):
+    race = Race(oval, 2, RaceConfig(random_start_side=True))
+    lefts = 0
+    for seed in range(400):
+        _, sides = race.grid_poses(np.random.default_rng(seed))
+        lefts += sides[0] > 0
+        assert sides[0] == -sides[1]
+    assert 160 < lefts < 240
+
+
+def test_grid_cars_side_by_side_same_longitudinal_position(oval):
+    race = Race(oval, 2, RaceConfig(grid_offset_m=1.5, random_start_side=False))
+    poses, _ = race.grid_poses()
+    s, e = oval.to_frenet(poses[:, :2])
+    assert np.allclose(oval.progress_delta(s[0], s[1]), 0.0, atol=1e-6)
+    assert e[0] == pytest.approx(1.5, abs=1e-6) and e[1] == pytest.approx(-1.5, abs=1e-6)
+
+
+def test_collisions_are_events_not_steps(oval):
+    race = Race(oval, 2, RaceConfig(random_start_side=False))
+    race.reset(_states_at(oval, [0.0, 0.0], [1.5, -1.5]))
+    s = np.array([0.0, 0.0])
+    wall = np.array([True, False])
+    for k in range(30):
+        s = s + 0.2
+        touching = wall if 5 <= k < 15 or k >= 20 else np.zeros(2, bool)
+        race.update(_states_at(oval, s, [1.5, -1.5]), 0.02, touching, np.zeros((2, 2), bool))
+    assert race.records[0].wall_collisions == 2
+    assert race.records[1].wall_collisions == 0
+
+
+def test_rear_end_attribution(oval):
+    race = Race(oval, 2, RaceConfig(random_start_side=False))
+    # car 1 directly behind car 0 in the same lane, then they touch
+    race.reset(_states_at(oval, [5.0, 4.0], [0.0, 0.0]))
+    contact = np.array([[False, True], [True, False]])
+    race.update(_states_at(oval, [5.1, 4.6], [0.0, 0.0]), 0.02, np.zeros(2, bool), contact)
+    assert race.records[1].opponent_collisions_from_behind == 1
+    assert race.records[0].opponent_collisions_from_behind == 0
+    assert race.records[0].times_hit_from_behind == 1
+    assert race.records[0].opponent_collisions == 1 == race.records[1].opponent_collisions
+
+
+def test_side_by_side_contact_is_not_from_behind(oval):
+    race = Race(oval, 2, RaceConfig(random_start_side=False))
+    race.reset(_states_at(oval, [5.0, 5.0], [0.4, -0.4]))
+    contact = np.array([[False, True], [True, False]])
+    race.update(_states_at(oval, [5.2, 5.2], [0.4, -0.4]), 0.02, np.zeros(2, bool), contact)
+    assert race.records[0].opponent_collisions == 1
+    assert race.records[0].opponent_collisions_from_behind == 0
+    assert race.records[1].opponent_collisions_from_behind == 0
+
+
+def test_stuck_wrong_way_off_track(oval):
+    cfg = RaceConfig(stuck_time_s=1.0, stuck_grace_s=0.0, wrong_way_distance_m=5.0,
+                     random_start_side=False)
+    race = Race(oval, 3, cfg)
+    race.reset(_states_at(oval, [10.0, 10.0, 10.0], [0.0, 0.0, 0.0]))
+    s = np.array([10.0, 10.0, 10.0])
+    e = np.zeros(3)
+    for _ in range(100):
+        s = s + np.array([0.0, -0.2, 0.2])
+        e[2] += 0.1
+        st = _states_at(oval, s, e, speed=10.0)
+        st[0, 3] = 0.0  # car 0 stands still
+        race.update(st, 0.02, np.zeros(3, bool), np.zeros((3, 3), bool))
+    reasons = [r.end_reason for r in race.records]
+    assert reasons == [EndReason.STUCK, EndReason.WRONG_WAY, EndReason.OFF_TRACK]
+
+
+def test_time_limit_truncates(oval):
+    race = Race(oval, 1, RaceConfig(max_time_s=1.0))
+    race.reset(_states_at(oval, [0.0], [0.0]))
+    _drive(race, oval, [5.0])
+    assert race.records[0].end_reason == EndReason.TIME_LIMIT
+    assert race.time == pytest.approx(1.0, abs=0.021)
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"laps": 0}, {"checkpoint_spacing_m": 0.0}, {"max_time_s": -1.0}]
+)
+def test_bad_race_config(kwargs):
+    with pytest.raises(ConfigError):
+        RaceConfig(**kwargs)
