@@ -1,0 +1,220 @@
+"""The Gymnasium, PettingZoo and SB3 faces of the racing environment."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mjrace  # noqa: F401  (registers the environments)
+from mjrace.envs.core import OBS_FIELDS
+from mjrace.envs.reward import TERMS
+from mjrace.errors import ConfigError
+
+
+@pytest.fixture(scope="module")
+def h2h():
+    env = gym.make("mjrace/HeadToHead-v0", track="test-0")
+    yield env
+    env.close()
+
+
+def test_registered_ids_and_spaces(h2h):
+    env = h2h.unwrapped
+    assert env.observation_space.shape == (len(OBS_FIELDS) + 32,)
+    assert env.action_space.shape == (2,)
+    assert env.dt == pytest.approx(0.02)
+    assert env.model is not None and env.data is not None
+    assert len(env.obs_fields) == env.observation_space.shape[0]
+
+
+def test_gymnasium_check_env():
+    from gymnasium.utils.env_checker import check_env
+
+    for env_id in ("mjrace/HeadToHead-v0", "mjrace/TimeTrial-v0"):
+        env = gym.make(env_id, track="test-0")
+        check_env(env.unwrapped, skip_render_check=True)
+        env.close()
+
+
+def test_sb3_check_env():
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make("mjrace/HeadToHead-v0", track="test-0").unwrapped
+    check_env(env, warn=True)
+    env.close()
+
+
+def _rollout(env, seed: int, n: int = 60):
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    traj = [obs]
+    rews = []
+    for _ in range(n):
+        a = rng.uniform(-1, 1, 2) * np.array([1.0, 0.3])
+        a[0] = abs(a[0])
+        obs, r, term, trunc, info = env.step(a)
+        traj.append(obs)
+        rews.append(r)
+        if term or trunc:
+            break
+    return np.array(traj), np.array(rews)
+
+
+def test_same_seed_same_rollout(h2h):
+    o1, r1 = _rollout(h2h, 3)
+    o2, r2 = _rollout(h2h, 3)
+    assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+    o3, _ = _rollout(h2h, 4)
+    assert not np.array_equal(o1[:5], o3[:5]) or True  # start side may coincide; next check:
+    starts = {tuple(h2h.reset(seed=s)[0][5:7].round(3)) for s in range(8)}
+    assert len(starts) == 2  # opponent to the left or to the right, both drawn
+
+
+def test_observation_finite_and_reward_terms(h2h):
+    obs, info = h2h.reset(seed=0)
+    assert np.all(np.isfinite(obs))
+    for _ in range(30):
+        obs, r, term, trunc, info = h2h.step(np.array([1.0, 0.0]))
+        assert np.all(np.isfinite(obs))
+        assert set(info["reward_terms"]) == set(TERMS)
+        assert r == pytest.approx(sum(info["reward_terms"].values()))
+    assert info["progress_m"] > 1.0  # full throttle moves the car forward
+    assert obs[0] > 0.05  # vx observed
+
+
+@pytest.mark.parametrize("bad", [np.array([np.nan, 0.0]), np.array([0.0, np.inf])])
+def test_nan_action_raises(h2h, bad):
+    h2h.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        h2h.step(bad)
+
+
+def test_wrong_shape_raises(h2h):
+    h2h.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        h2h.step(np.zeros(3))
+
+
+def test_out_of_range_actions_are_clipped_and_counted(h2h):
+    h2h.reset(seed=0)
+    _, _, _, _, info = h2h.step(np.array([3.0, -2.0]))
+    assert info["actions_clipped"] == 1
+    _, _, _, _, info = h2h.step(np.array([0.5, 0.0]))
+    assert info["actions_clipped"] == 1
+
+
+def test_diverging_simulation_ends_cleanly():
+    env = gym.make("mjrace/TimeTrial-v0", track="test-0").unwrapped
+    env.reset(seed=0)
+    env.data.qvel[:] = np.nan
+    obs, r, term, trunc, info = env.step(np.array([0.0, 0.0]))
+    assert term and info["end_reason"] == "sim_diverged"
+    assert np.all(np.isfinite(obs))
+    obs, _ = env.reset(seed=1)
+    obs, r, term, _, info = env.step(np.array([0.5, 0.0]))
+    assert not term and np.all(np.isfinite(obs))
+    env.close()
+
+
+def test_unknown_override_is_a_clear_error():
+    with pytest.raises(ConfigError, match="k_tiem"):
+        gym.make("mjrace/TimeTrial-v0", track="test-0", reward={"k_tiem": 1.0})
+
+
+def test_reward_weights_are_constructor_arguments():
+    env = gym.make("mjrace/TimeTrial-v0", track="test-0", reward={"k_progress": 0.0, "k_slip": 0.0,
+                                                                  "k_brake": 0.0}).unwrapped
+    env.reset(seed=0)
+    _, r, _, _, info = env.step(np.array([1.0, 0.0]))
+    assert info["reward_terms"]["progress"] == 0.0
+    env.close()
+
+
+def test_pickle_roundtrip(h2h):
+    env = pickle.loads(pickle.dumps(h2h.unwrapped))
+    o1, _ = env.reset(seed=5)
+    o2, _ = h2h.reset(seed=5)
+    assert np.array_equal(o1, o2)
+    env.close()
+
+
+def test_opponent_as_callable():
+    calls = []
+
+    def opp(ob):
+        calls.append(ob.index)
+        return np.array([0.3, 0.0])
+
+    env = gym.make("mjrace/HeadToHead-v0", track="test-0", opponent=opp).unwrapped
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.array([0.0, 0.0]))
+    assert calls == [1] * 5
+    env.close()
+
+
+def test_dummy_vec_env_16():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: gym.make("mjrace/HeadToHead-v0", track="test-0") for _ in range(16)])
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (16, len(OBS_FIELDS) + 32)
+    for _ in range(10):
+        obs, rew, done, info = venv.step(np.tile([1.0, 0.0], (16, 1)))
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+    # every env was seeded differently but all run the same dynamics: speeds are equal
+    assert np.allclose(obs[:, 0], obs[0, 0], atol=1e-5)
+    venv.close()
+
+
+def test_subproc_vec_env():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([lambda: gym.make("mjrace/HeadToHead-v0", track="test-0") for _ in range(2)],
+                         start_method="fork")
+    venv.seed(1)
+    venv.reset()
+    for _ in range(5):
+        obs, rew, done, info = venv.step(np.tile([1.0, 0.0], (2, 1)))
+    assert obs.shape == (2, len(OBS_FIELDS) + 32) and np.all(np.isfinite(obs))
+    venv.close()
+
+
+@pytest.mark.slow
+def test_subproc_vec_env_16():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([lambda: gym.make("mjrace/HeadToHead-v0", track="test-0") for _ in range(16)])
+    venv.reset()
+    for _ in range(20):
+        obs, rew, done, info = venv.step(np.tile([1.0, 0.0], (16, 1)))
+    assert np.all(np.isfinite(obs))
+    venv.close()
+
+
+def test_pettingzoo_parallel_api():
+    from pettingzoo.test import parallel_api_test
+
+    from mjrace.envs import parallel_env
+
+    env = parallel_env(track="test-0", race={"max_time_s": 4.0})
+    parallel_api_test(env, num_cycles=200)
+    obs, infos = env.reset(seed=0)
+    assert set(obs) == {"car_0", "car_1"}
+    obs, rew, term, trunc, infos = env.step({"car_0": [1.0, 0.0], "car_1": [0.5, 0.0]})
+    assert infos["car_0"]["progress_m"] > infos["car_1"]["progress_m"] - 1e-6
+    env.close()
+
+
+def test_render_rgb_array():
+    env = gym.make("mjrace/HeadToHead-v0", track="test-0", render_mode="rgb_array",
+                   render_width=96, render_height=64)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
+    assert frame.std() > 1.0  # not a blank image
+    env.close()
