@@ -67,8 +67,6 @@ def test_same_seed_same_rollout(h2h):
     o1, r1 = _rollout(h2h, 3)
     o2, r2 = _rollout(h2h, 3)
     assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
-    o3, _ = _rollout(h2h, 4)
-    assert not np.array_equal(o1[:5], o3[:5]) or True  # start side may coincide; next check:
     starts = {tuple(h2h.reset(seed=s)[0][5:7].round(3)) for s in range(8)}
     assert len(starts) == 2  # opponent to the left or to the right, both drawn
 
