@@ -24,11 +24,17 @@ import numpy as np
 
 from mjrace.errors import TrackError
 from mjrace.tracks.track import Track
-from mjrace.tracks.validate import validate_track
+from mjrace.tracks.validate import ValidationConfig, validate_track
 
 #: The TUM header columns, and mjrace's optional extras.
 TUM_COLUMNS: tuple[str, ...] = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 EXTRA_COLUMNS: tuple[str, ...] = ("z_m", "bank_rad")
+
+#: Validation applied to files. Surveyed centerlines of real circuits (e.g. the Norisring
+#: hairpin) reach the fold condition ``|kappa| w = 1`` within a fraction of a percent because of
+#: noise in the data; a 2 % excess makes a kink of well under a centimetre, not a crossing, so
+#: files tolerate it. Self-intersections are never tolerated.
+FILE_VALIDATION = ValidationConfig(fold_margin=1.02)
 
 
 def _parse_header(line: str, path: Path, lineno: int) -> int:
@@ -37,13 +43,17 @@ def _parse_header(line: str, path: Path, lineno: int) -> int:
         if tuple(names) == (TUM_COLUMNS + EXTRA_COLUMNS)[:n_cols]:
             return n_cols
     raise TrackError(
-        f"{path}:{lineno}: unknown header {line.strip()!r}; expected "
+        f"{path}, line {lineno}: unknown header {line.strip()!r}; expected "
         f"'# {','.join(TUM_COLUMNS)}' (optionally followed by ',z_m,bank_rad')"
     )
 
 
 def read_tum(
-    path: str | Path, scale: float = 1.0, name: str | None = None, validate: bool = True
+    path: str | Path,
+    scale: float = 1.0,
+    name: str | None = None,
+    validate: bool = True,
+    validation: ValidationConfig | None = None,
 ) -> Track:
     """Read a TUM-format centerline CSV into a :class:`Track`.
 
@@ -54,6 +64,7 @@ def read_tum(
         name: track name (default: the file stem).
         validate: run :func:`~mjrace.tracks.validate.validate_track` (self-intersecting or
             folding boundaries); the error names the file.
+        validation: tolerances of that check (default :data:`FILE_VALIDATION`).
 
     Raises:
         TrackError: missing file, bad header, wrong column count, text/NaN/inf in a number
@@ -85,7 +96,7 @@ def read_tum(
         cells = [c.strip() for c in line.split(",")]
         if len(cells) != n_cols:
             raise TrackError(
-                f"{path}:{lineno}: expected {n_cols} columns "
+                f"{path}, line {lineno}: expected {n_cols} columns "
                 f"({','.join((TUM_COLUMNS + EXTRA_COLUMNS)[:n_cols])}), got {len(cells)}"
             )
         values = []
@@ -93,16 +104,16 @@ def read_tum(
             try:
                 v = float(cell)
             except ValueError:
-                raise TrackError(f"{path}:{lineno}: column {col}: not a number: {cell!r}") from None
+                raise TrackError(f"{path}, line {lineno}: column {col}: not a number: {cell!r}") from None
             if not math.isfinite(v):
-                raise TrackError(f"{path}:{lineno}: column {col}: value must be finite, got {cell!r}")
+                raise TrackError(f"{path}, line {lineno}: column {col}: value must be finite, got {cell!r}")
             values.append(v)
         for col, v in zip(TUM_COLUMNS[2:4], values[2:4]):
             if v <= 0:
-                raise TrackError(f"{path}:{lineno}: column {col}: width must be positive, got {v:g}")
+                raise TrackError(f"{path}, line {lineno}: column {col}: width must be positive, got {v:g}")
         if rows and values[0] == rows[-1][0] and values[1] == rows[-1][1]:
             raise TrackError(
-                f"{path}:{lineno}: duplicate consecutive point ({values[0]:g}, {values[1]:g}) "
+                f"{path}, line {lineno}: duplicate consecutive point ({values[0]:g}, {values[1]:g}) "
                 f"(same as line {linenos[-1]})"
             )
         rows.append(values)
@@ -127,7 +138,7 @@ def read_tum(
             name=name or path.stem,
         )
         if validate:
-            validate_track(track)
+            validate_track(track, config=validation or FILE_VALIDATION)
     except TrackError as exc:
         raise TrackError(f"{path}: {exc}") from None
     return track

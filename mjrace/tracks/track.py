@@ -39,11 +39,56 @@ class TrackSampling:
             projection is then refined with Newton steps on the spline, so this only needs to be
             fine enough to pick the right segment.
         newton_steps: Newton refinement steps of the (x, y) -> (s, e) projection.
+        hint_window_m: with an ``s_hint``, the nearest point is searched within this arc length
+            either side of the hint (a car moves far less than this in one control step).
     """
 
     spline_step_m: float = 0.5
     lookup_step_m: float = 0.25
     newton_steps: int = 2
+    hint_window_m: float = 15.0
+
+
+class _UniformSpline:
+    """Fast evaluation of a periodic cubic spline on uniformly spaced knots.
+
+    ``scipy``'s ``CubicSpline.__call__`` costs tens of microseconds per call even for one point
+    (argument checks and a knot search); with uniform knots the interval index is a
+    multiplication, and the step loop (Frenet projection, observations) calls this many times per
+    control step. Arguments must already be wrapped into ``[0, period)``.
+    """
+
+    def __init__(self, spline: CubicSpline, step: float) -> None:
+        c = np.asarray(spline.c)  # (4, n_intervals, dims)
+        self._c0, self._c1, self._c2, self._c3 = c[0], c[1], c[2], c[3]
+        self._x = np.asarray(spline.x)[:-1]
+        self._inv_h = 1.0 / step
+        self._last = len(self._x) - 1
+
+    def _locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx = np.minimum((s * self._inv_h).astype(np.intp), self._last)
+        return idx, (s - self._x[idx])[..., None]
+
+    def __call__(self, s: np.ndarray | float, nu: int = 0) -> np.ndarray:
+        s = np.asarray(s, dtype=float)
+        idx, t = self._locate(s)
+        c0, c1, c2 = self._c0[idx], self._c1[idx], self._c2[idx]
+        if nu == 0:
+            return ((c0 * t + c1) * t + c2) * t + self._c3[idx]
+        if nu == 1:
+            return (3.0 * c0 * t + 2.0 * c1) * t + c2
+        if nu == 2:
+            return 6.0 * c0 * t + 2.0 * c1
+        raise ValueError(f"derivative order must be 0, 1 or 2, got {nu}")
+
+    def all(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Value, first and second derivative at ``s`` (one interval search)."""
+        idx, t = self._locate(np.asarray(s, dtype=float))
+        c0, c1, c2 = self._c0[idx], self._c1[idx], self._c2[idx]
+        val = ((c0 * t + c1) * t + c2) * t + self._c3[idx]
+        d1 = (3.0 * c0 * t + 2.0 * c1) * t + c2
+        d2 = 6.0 * c0 * t + 2.0 * c1
+        return val, d1, d2
 
 
 def _periodic_spline(s: np.ndarray, values: np.ndarray, period: float) -> CubicSpline:
@@ -136,7 +181,7 @@ class Track:
         u_knots = np.interp(s_knots, s_of_u, ud)
         xy_knots = chord(u_knots)
         self.length = length
-        self._xy = _periodic_spline(s_knots, xy_knots, length)
+        self._xy = _UniformSpline(_periodic_spline(s_knots, xy_knots, length), length / nk)
         # Per-point quantities at the input points' arc length.
         s_pts = np.interp(u, ud, s_of_u)
         self.s_points = s_pts
@@ -243,7 +288,8 @@ class Track:
         Vectorised over leading dimensions of ``xy`` (shape ``(..., 2)``). The nearest point of a
         dense polyline is found with a KD-tree and refined by Newton steps on the spline, which
         gives sub-millimetre accuracy. ``s_hint`` (same leading shape) restricts the search to
-        within a quarter of the track around the hint, which disambiguates points near places
+        ``sampling.hint_window_m`` either side of the hint, which is faster and disambiguates
+        points near places
         where two parts of the track come close.
 
         Returns:
@@ -258,9 +304,7 @@ class Track:
         else:
             s = self._nearest_near_hint(p2, np.broadcast_to(s_hint, lead).reshape(-1))
         for _ in range(self.sampling.newton_steps):
-            c = self._xy(s)
-            d1 = self._xy(s, 1)
-            d2 = self._xy(s, 2)
+            c, d1, d2 = self._xy.all(s)
             r = c - p2
             g = np.sum(r * d1, axis=1)
             h = np.sum(d1 * d1, axis=1) + np.sum(r * d2, axis=1)
@@ -276,7 +320,7 @@ class Track:
 
     def _nearest_near_hint(self, p2: np.ndarray, hint: np.ndarray) -> np.ndarray:
         n = len(self._s_lookup)
-        span = max(8, n // 8)
+        span = min(n // 2, max(4, int(np.ceil(self.sampling.hint_window_m / self.length * n))))
         i0 = np.round(self.wrap(hint) / self.length * n).astype(int)
         offs = np.arange(-span, span + 1)
         idx = (i0[:, None] + offs[None, :]) % n

@@ -1,0 +1,179 @@
+"""MJCF of a track: standalone export, clean simulation, walls that stop a fast box."""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjrace.collision import (
+    CHASSIS_CONAFFINITY,
+    CHASSIS_CONTYPE,
+    GROUND_CONAFFINITY,
+    GROUND_CONTYPE,
+    GROUP_ROAD,
+    GROUP_WALL_COLLISION,
+    GROUP_WALL_RAY,
+    SUPPORT_CONAFFINITY,
+    SUPPORT_CONTYPE,
+    WALL_CONAFFINITY,
+    WALL_CONTYPE,
+)
+from mjrace.tracks.generator import GeneratorConfig, generate_track
+from mjrace.tracks.mjcf import (
+    TrackMjcfConfig,
+    add_track_to_spec,
+    build_track_spec,
+    export_track_mjcf,
+)
+from mjrace.tracks.registry import get_track
+
+BOX_HALF = (0.25, 0.15, 0.1)
+
+
+def _add_box(spec, track, s, e, v_world, z=0.2, gravity=False):
+    body = spec.worldbody.add_body(name="box")
+    p = track.to_cartesian(np.array(s), np.array(e))
+    body.pos = [float(p[0]), float(p[1]), z]
+    body.add_freejoint(name="box_free")
+    body.add_geom(name="box_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(BOX_HALF),
+                  contype=CHASSIS_CONTYPE, conaffinity=CHASSIS_CONAFFINITY, mass=2.0)
+    if not gravity:
+        spec.option.gravity = [0.0, 0.0, 0.0]
+    return np.asarray(v_world, dtype=float)
+
+
+def _push(track, s, direction_sign, angle=0.0, speed=10.0, seconds=1.0):
+    """Shoot a box from the centerline towards a wall; return its lateral offsets e(t)."""
+    spec = build_track_spec(track)
+    n = track.normal(s)
+    t = track.tangent(s)
+    v = speed * (np.cos(angle) * direction_sign * n + np.sin(angle) * t)
+    _add_box(spec, track, s, 0.0, v)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    data.qvel[:2] = v
+    es = []
+    s_cur = s
+    for _ in range(int(seconds / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        s_cur, e = track.to_frenet(data.qpos[:2].copy(), s_hint=s_cur)
+        es.append(float(e))
+    assert all(w.number == 0 for w in data.warning)
+    return np.asarray(es)
+
+
+@pytest.fixture(scope="module")
+def track():
+    return get_track("paper16-ccw-steep-0")
+
+
+def test_export_loads_standalone_and_simulates_without_warnings(track, tmp_path):
+    xml = export_track_mjcf(track, tmp_path / "out")
+    files = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert "track.xml" in files and sum(f.endswith(".stl") for f in files) >= 4
+    cwd = os.getcwd()
+    try:
+        os.chdir(tmp_path)  # from another directory: mesh paths are relative to the XML
+        model = mujoco.MjModel.from_xml_path(str(xml))
+    finally:
+        os.chdir(cwd)
+    names = {model.geom(i).name for i in range(model.ngeom)}
+    assert {"road", "wall_left_0", "wall_right_0", "wall_left_visual", "wall_right_visual",
+            "start_line", "road_visual"} <= names
+    # Add a falling ball with a support contact and simulate 2 s.
+    spec = mujoco.MjSpec.from_file(str(xml))
+    b = spec.worldbody.add_body(name="ball", pos=[*track.xy(5.0).tolist(), 0.5])
+    b.add_freejoint()
+    b.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1], contype=SUPPORT_CONTYPE,
+               conaffinity=SUPPORT_CONAFFINITY, condim=1, mass=1.0)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    for _ in range(int(2.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    assert all(w.number == 0 for w in d.warning)
+    assert abs(d.qpos[2] - 0.1) < 0.01  # rests on the road plane
+    assert np.all(np.isfinite(d.qpos))
+
+
+def test_geom_groups_and_masks(track):
+    spec = mujoco.MjSpec()
+    geoms = add_track_to_spec(spec, track)
+    model = spec.compile()
+    road = model.geom("road")
+    assert (road.contype[0], road.conaffinity[0], road.group[0]) == (GROUND_CONTYPE, GROUND_CONAFFINITY, GROUP_ROAD)
+    ids = geoms.wall_ids(model)
+    assert len(ids) == geoms.n_walls > 50 and np.all(ids >= 0)
+    assert np.all(model.geom_contype[ids] == WALL_CONTYPE)
+    assert np.all(model.geom_conaffinity[ids] == WALL_CONAFFINITY)
+    assert np.all(model.geom_group[ids] == GROUP_WALL_COLLISION)
+    for name in ("wall_left_visual", "wall_right_visual"):
+        g = model.geom(name)
+        assert (g.contype[0], g.conaffinity[0], g.group[0]) == (0, 0, GROUP_WALL_RAY)
+    for name in geoms.road_visual:
+        assert model.geom(name).group[0] == GROUP_ROAD and model.geom(name).contype[0] == 0
+    assert model.camera("overhead").id >= 0 and model.nlight == 2
+
+
+def test_wall_inner_faces_sit_on_the_boundary(track):
+    spec = mujoco.MjSpec()
+    geoms = add_track_to_spec(spec, track)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    for side, names in (("left", geoms.wall_left), ("right", geoms.wall_right)):
+        ids = geoms.ids(model, names)
+        pos = data.geom_xpos[ids, :2]
+        mats = data.geom_xmat[ids].reshape(-1, 3, 3)
+        half_t = model.geom_size[ids, 1]
+        sign = 1.0 if side == "left" else -1.0
+        inner = pos - sign * half_t[:, None] * mats[:, :2, 1]  # box y axis points outward on the left
+        s, e = track.to_frenet(inner)
+        w = track.width_left(s) if side == "left" else track.width_right(s)
+        err = np.abs(sign * e - w)
+        assert err.max() < 0.03, (side, err.max())
+    # consecutive boxes overlap: no gap along the boundary
+    assert np.all(np.diff(geoms.wall_left_s, axis=0) >= 0)
+
+
+def test_straight_and_curve_walls_stop_a_10_mps_box(track):
+    s = track.sample(0.5)
+    kappa = track.curvature(s)
+    s_straight = float(s[np.argmin(np.abs(kappa))])
+    s_curve = float(s[np.argmax(np.abs(kappa))])
+    outside = -1.0 if kappa[np.argmax(np.abs(kappa))] > 0 else 1.0
+    for s0, sign, angle in ((s_straight, 1.0, 0.0), (s_straight, -1.0, 0.0),
+                            (s_curve, outside, 0.0), (s_curve, outside, 0.8),
+                            (s_curve, -outside, 0.6)):
+        es = _push(track, s0, sign, angle)
+        w = float(track.width_left(s0) if sign > 0 else track.width_right(s0))
+        reach = np.max(sign * es)
+        # the box (half-diagonal < 0.3 m) never gets its centre past the boundary
+        assert reach < w, (s0, sign, angle, reach, w)
+        assert reach > w - 0.6  # it did reach the wall
+        assert abs(es[-1]) < w + 0.1
+
+
+def test_elevated_banked_track_uses_slabs_and_holds_a_ball():
+    cfg = GeneratorConfig(elevation_amplitude_m=1.0, bank_max_rad=0.1)
+    tr = generate_track(5, "cw", "moderate", cfg)
+    assert tr.has_elevation and tr.has_banking
+    spec = build_track_spec(tr, TrackMjcfConfig(checkpoint_spacing_m=0))
+    s0 = 20.0
+    p = tr.xy(s0)
+    z0 = float(tr.elevation(s0))
+    b = spec.worldbody.add_body(name="ball", pos=[float(p[0]), float(p[1]), z0 + 0.3])
+    b.add_freejoint()
+    b.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1], contype=SUPPORT_CONTYPE,
+               conaffinity=SUPPORT_CONAFFINITY, condim=1, mass=1.0)
+    m = spec.compile()
+    assert m.geom("road_0").type == mujoco.mjtGeom.mjGEOM_BOX
+    d = mujoco.MjData(m)
+    for _ in range(int(0.5 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    assert all(w.number == 0 for w in d.warning)
+    s1, e1 = tr.to_frenet(d.qpos[:2].copy(), s_hint=s0)
+    z_road = float(tr.elevation(s1) + e1 * np.tan(tr.banking(s1)))
+    assert abs(d.qpos[2] - 0.1 - z_road) < 0.05
