@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mjrace.vehicle import load_car
 from mjrace.vehicle import dynamics as dyn
+from mjrace.vehicle import load_car
 from mjrace.vehicle.tire import pacejka
 
 

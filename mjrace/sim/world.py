@@ -1,0 +1,431 @@
+"""``World``: a track (or flat ground) and one or more eq. 2 cars in one MuJoCo model.
+
+The world owns the compiled model, its data, and the registration of the cars' tire forces with
+the process-global control callback (:mod:`mjrace.vehicle.callback`). Everything the step loop
+needs (ids, addresses, coefficient tuples, array views) is cached at build time.
+
+Conventions: actions are ``[throttle d, steering]`` in [-1, 1] per car (steering times
+``delta_max``, positive to the left); :meth:`World.car_states` gives ``(x, y, yaw, vx, vy,
+omega)`` per car with position and yaw in the world frame and velocities in the body frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjrace.errors import ConfigError
+from mjrace.vehicle import callback as cb
+from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, CarLook, CarNames, LidarLayout, add_car
+from mjrace.vehicle.dynamics import model_coeffs, slip_angles
+from mjrace.vehicle.params import CarParams, load_car
+from mjrace.vehicle.tire import check_tire_scale
+
+_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+)
+
+
+@dataclass(frozen=True)
+class WorldOptions:
+    """MuJoCo options of the world (measured in docs/vehicle.md)."""
+
+    disable: tuple[str, ...] = (
+        "mjDSBL_FRICTIONLOSS", "mjDSBL_LIMIT", "mjDSBL_EQUALITY", "mjDSBL_SPRING",
+        "mjDSBL_DAMPER", "mjDSBL_AUTORESET",
+    )  # fmt: skip
+    """mjtDisableBit names to set: nothing in the model uses these features. AUTORESET is
+    disabled so that a diverging simulation shows up (``World.diverged``) instead of being
+    silently reset by MuJoCo."""
+    solver_iterations: int = 50
+    """Constraint solver iterations (contacts only; Newton converges in a few)."""
+    ground_size: float = 2000.0
+    """Half size (m) of the flat ground plane of a world without track."""
+    spawn_spacing: float = 3.0
+    """Default spacing of cars at reset, in car widths (side by side)."""
+    visual_wheels: bool = True
+    """Spin and steer the wheel geoms each control step (rendering only; ~10 us)."""
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternion arrays (..., 4)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        (
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ),
+        axis=-1,
+    )
+
+
+class World:
+    """A MuJoCo world of ``track`` (``None``: open flat ground, no walls) and ``cars``.
+
+    Args:
+        track: a :class:`mjrace.tracks.Track` or ``None``.
+        cars: car names, parameter-file paths or :class:`CarParams`, one per car.
+        physics_dt: physics step (s); default: the smallest ``physics_dt`` of the cars (from the
+            step study), reduced if needed to divide ``control_dt``.
+        control_dt: control step (s): one :meth:`step` holds the actions this long.
+        lidar: the lidar fan (sites only; rays are cast by :mod:`mjrace.sim.lidar`).
+        t_s: tire curriculum scale in [0, 1] (eq. 4), changeable with :meth:`set_tire_scale`.
+        track_config: a :class:`mjrace.tracks.mjcf.TrackMjcfConfig`.
+        look: cameras and colours of the cars.
+        options: MuJoCo options.
+    """
+
+    def __init__(
+        self,
+        track=None,
+        cars: Sequence[str | CarParams] = ("h2h", "h2h"),
+        physics_dt: float | None = None,
+        control_dt: float = 0.02,
+        lidar: LidarLayout | None = None,
+        t_s: float = 1.0,
+        track_config=None,
+        look: CarLook | None = None,
+        options: WorldOptions | None = None,
+    ) -> None:
+        if isinstance(cars, str | CarParams):
+            cars = [cars]
+        if len(cars) < 1:
+            raise ConfigError("World needs at least one car")
+        self.cars: list[CarParams] = [load_car(c) for c in cars]
+        self.n_cars = len(self.cars)
+        self.track = track
+        self.options = options or WorldOptions()
+        self.lidar = lidar or LidarLayout()
+        self.look = look or CarLook()
+        self.control_dt, self.physics_dt, self.n_substeps = self._steps(physics_dt, control_dt)
+        self._t_s = check_tire_scale(t_s)
+
+        spec = self._build_spec(track_config)
+        self.spec = spec
+        self.model = cb.compile_spec(spec)
+        self.data = mujoco.MjData(self.model)
+        self._cache_ids()
+        self._forces = cb.TireForces(
+            self.data, self._qadr, self._dadr, [model_coeffs(p, self._t_s) for p in self.cars]
+        )
+        self._cb_key = cb.register(self._forces)
+        self._finalizer = cb.finalizer(self, self._cb_key, self._forces)
+        self.last_actions = np.zeros((self.n_cars, 2))
+        self.diverged = False
+        self.diverge_reason = ""
+        self.np_random = np.random.default_rng()
+        self.reset()
+
+    # ------------------------------------------------------------------ build
+    @staticmethod
+    def _steps(physics_dt: float | None, control_dt: float) -> tuple[float, float, int]:
+        if not (math.isfinite(control_dt) and control_dt > 0):
+            raise ConfigError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+        return control_dt, float("nan") if physics_dt is None else float(physics_dt), 0
+
+    def _build_spec(self, track_config) -> mujoco.MjSpec:
+        requested = self.physics_dt
+        if math.isnan(requested):
+            base = min(p.physics_dt for p in self.cars)
+            n = max(1, math.ceil(self.control_dt / base - 1e-9))
+            self.physics_dt = self.control_dt / n
+        else:
+            if not requested > 0:
+                raise ConfigError(f"physics_dt must be positive, got {requested!r}")
+            n = round(self.control_dt / requested)
+            if n < 1 or abs(n * requested - self.control_dt) > 1e-9 * self.control_dt:
+                raise ConfigError(
+                    f"physics_dt {requested} must divide control_dt {self.control_dt} evenly"
+                )
+            self.physics_dt = self.control_dt / n
+        self.n_substeps = n
+
+        spec = mujoco.MjSpec()
+        spec.modelname = "mjrace_world"
+        spec.option.timestep = self.physics_dt
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+        spec.option.iterations = self.options.solver_iterations
+        flags = 0
+        for name in self.options.disable:
+            try:
+                flags |= int(getattr(mujoco.mjtDisableBit, name))
+            except AttributeError:
+                raise ConfigError(f"unknown MuJoCo disable flag {name!r}") from None
+        spec.option.disableflags = flags
+        spec.visual.global_.offwidth = 1280
+        spec.visual.global_.offheight = 720
+        self._track_geoms = None
+        if self.track is not None:
+            from mjrace.tracks.mjcf import add_track_to_spec
+
+            self._track_geoms = add_track_to_spec(spec, self.track, track_config)
+        else:
+            from mjrace import collision as col
+
+            size = self.options.ground_size
+            spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                             builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                             rgb1=[0.3, 0.5, 0.25], rgb2=[0.27, 0.45, 0.22])  # fmt: skip
+            mat = spec.add_material(name="mjrace_ground")
+            mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "mjrace_grid"
+            mat.texrepeat = [size / 2.0, size / 2.0]
+            spec.worldbody.add_geom(
+                name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[size, size, 1.0],
+                contype=col.GROUND_CONTYPE, conaffinity=col.GROUND_CONAFFINITY,
+                group=col.GROUP_ROAD, material="mjrace_ground", condim=1,
+            )  # fmt: skip
+            spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                                     pos=[0, 0, 50], dir=[0.3, 0.2, -1.0],
+                                     diffuse=[0.8, 0.8, 0.8], castshadow=False)  # fmt: skip
+        self._car_names: list[CarNames] = []
+        for i, p in enumerate(self.cars):
+            pose = (0.0, -i * self.options.spawn_spacing * p.width, 0.0)
+            self._car_names.append(add_car(spec, p, i, pose, 0.0, self.lidar, self.look))
+        return spec
+
+    def _cache_ids(self) -> None:
+        m = self.model
+
+        def gid(name: str) -> int:
+            return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+        names = self._car_names
+        self.car_body_ids = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n.body) for n in names], dtype=int
+        )
+        joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n.joint) for n in names]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
+        self._dadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
+        self.chassis_geom_ids = np.array([gid(n.chassis) for n in names], dtype=int)
+        self.wheel_geom_ids = np.array([[gid(w) for w in n.wheels] for n in names], dtype=int)
+        self.lidar_site_ids = np.array(
+            [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in n.lidar_sites]
+             for n in names],
+            dtype=int,
+        ).reshape(self.n_cars, self.lidar.n_rays)  # fmt: skip
+        self.axle_site_ids = np.array(
+            [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in (n.front_axle, n.rear_axle)]
+             for n in names],
+            dtype=int,
+        )  # fmt: skip
+        tg = self._track_geoms
+        if tg is not None:
+            self.wall_geom_ids = np.array([gid(n) for n in tg.wall_left + tg.wall_right], dtype=int)
+            self.ray_wall_geom_ids = np.array(
+                [gid(n) for n in (tg.wall_left_visual, tg.wall_right_visual) if gid(n) >= 0],
+                dtype=int,
+            )
+        else:
+            self.wall_geom_ids = np.zeros(0, dtype=int)
+            self.ray_wall_geom_ids = np.zeros(0, dtype=int)
+        self._qidx = self._qadr[:, None] + np.arange(7)
+        self._didx = self._dadr[:, None] + np.arange(6)
+        self._delta_max = np.array([p.delta_max for p in self.cars])
+        self._wheel_r = np.array([p.wheel_radius for p in self.cars])
+        self._cg = np.array([p.cg_height for p in self.cars])
+        self._warn = [self.data.warning[int(w)] for w in _WARNINGS]
+        self._qadr_list = self._qadr.tolist()
+        self._dadr_list = self._dadr.tolist()
+        self._wheel_r_list = self._wheel_r.tolist()
+        self._wheel_ids_flat = self.wheel_geom_ids.ravel()
+        self._wheel_angle_list = [0.0] * self.n_cars
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t_s(self) -> float:
+        """Current tire curriculum scale (eq. 4)."""
+        return self._t_s
+
+    def set_tire_scale(self, t_s: float) -> None:
+        """Change the tire curriculum scale now (no recompile)."""
+        self._t_s = check_tire_scale(t_s)
+        self._forces.coeffs = [model_coeffs(p, self._t_s) for p in self.cars]
+
+    @property
+    def time(self) -> float:
+        """Simulation time (s)."""
+        return float(self.data.time)
+
+    def default_poses(self) -> np.ndarray:
+        """Start poses ``(x, y, yaw, vx)``: on a track side by side across s = 0 (car 0 left),
+        on flat ground side by side at the origin facing +x."""
+        poses = np.zeros((self.n_cars, 4))
+        if self.track is None:
+            for i, p in enumerate(self.cars):
+                poses[i, 1] = -i * self.options.spawn_spacing * p.width
+            return poses
+        tr = self.track
+        wl, wr = float(tr.width_left(0.0)), float(tr.width_right(0.0))
+        offs = np.linspace(wl / 2.0, -wr / 2.0, self.n_cars) if self.n_cars > 1 else np.zeros(1)
+        for i, e in enumerate(offs):
+            poses[i, :2] = np.asarray(tr.to_cartesian(0.0, float(e))).reshape(2)
+            poses[i, 2] = float(tr.heading(0.0))
+        return poses
+
+    def _ground_z(self, x: float, y: float) -> float:
+        tr = self.track
+        if tr is None or tr.is_flat:
+            return 0.0
+        s, e = tr.to_frenet(np.array([[x, y]]))
+        s, e = float(np.ravel(s)[0]), float(np.ravel(e)[0])
+        return float(tr.elevation(s)) + e * math.tan(float(tr.banking(s)))
+
+    def reset(self, seed: int | None = None, poses: np.ndarray | Sequence | None = None) -> np.ndarray:
+        """Reset time and state; place cars at ``poses`` ``(n_cars, 4)`` = ``(x, y, yaw, vx)``
+        (or ``(n_cars, 3)``: standing still). Returns :meth:`car_states`."""
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        if poses is None:
+            poses = self.default_poses()
+        P = np.asarray(poses, dtype=float)
+        if P.ndim != 2 or P.shape[0] != self.n_cars or P.shape[1] not in (3, 4):
+            raise ValueError(
+                f"poses must have shape ({self.n_cars}, 4) = (x, y, yaw, vx) per car, got {P.shape}"
+            )
+        if not np.isfinite(P).all():
+            raise ValueError(f"poses must be finite, got {P.tolist()}")
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        for i in range(self.n_cars):
+            x, y, yaw = P[i, :3]
+            vx = P[i, 3] if P.shape[1] == 4 else 0.0
+            a, b = self._qadr[i], self._dadr[i]
+            d.qpos[a : a + 3] = (x, y, self._ground_z(x, y) + self._cg[i])
+            d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+            d.qvel[b : b + 3] = (vx * math.cos(yaw), vx * math.sin(yaw), 0.0)
+        for u in self._forces.inputs:
+            u[0] = u[1] = 0.0
+        self.last_actions[:] = 0.0
+        self._wheel_angle_list = [0.0] * self.n_cars
+        self.diverged = False
+        self.diverge_reason = ""
+        mujoco.mj_forward(m, d)
+        self._update_wheels()
+        return self.car_states()
+
+    def car_states(self) -> np.ndarray:
+        """``(n_cars, 6)``: ``x, y, yaw`` (world) and ``vx, vy, omega`` (body frame)."""
+        qp = self.data.qpos.tolist()
+        qv = self.data.qvel.tolist()
+        rows = []
+        for a, b in zip(self._qadr_list, self._dadr_list):
+            qw, qx, qy, qz = qp[a + 3], qp[a + 4], qp[a + 5], qp[a + 6]
+            v0, v1, v2 = qv[b], qv[b + 1], qv[b + 2]
+            exx = 1.0 - 2.0 * (qy * qy + qz * qz)
+            exy = 2.0 * (qx * qy + qw * qz)
+            rows.append((
+                qp[a], qp[a + 1], math.atan2(exy, exx),
+                exx * v0 + exy * v1 + 2.0 * (qx * qz - qw * qy) * v2,
+                2.0 * (qx * qy - qw * qz) * v0 + (1.0 - 2.0 * (qx * qx + qz * qz)) * v1
+                + 2.0 * (qy * qz + qw * qx) * v2,
+                qv[b + 5],
+            ))  # fmt: skip
+        return np.array(rows)
+
+    def slip_angles(self) -> np.ndarray:
+        """``(n_cars, 2)``: front and rear slip angles (rad) at the current state and steering."""
+        states = self.car_states()
+        out = np.empty((self.n_cars, 2))
+        for i, p in enumerate(self.cars):
+            out[i] = slip_angles(states[i], self._forces.inputs[i][1], p)
+        return out
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actions: np.ndarray | Sequence) -> None:
+        """Hold ``actions`` ``(n_cars, 2)`` = ``[throttle, steering]`` in [-1, 1] (clipped) for
+        one control step. A diverging simulation sets :attr:`diverged` instead of raising."""
+        a = np.asarray(actions, dtype=float)
+        if a.shape != (self.n_cars, 2):
+            if a.size == 2 * self.n_cars:
+                a = a.reshape(self.n_cars, 2)
+            else:
+                raise ValueError(
+                    f"actions must have shape ({self.n_cars}, 2) = [throttle, steering] per car, "
+                    f"got {a.shape}"
+                )
+        if not np.isfinite(a).all():
+            raise ValueError(f"actions must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
+        self.last_actions[:] = a
+        d_list = a[:, 0].tolist()
+        s_list = (a[:, 1] * self._delta_max).tolist()
+        for u, dd, ss in zip(self._forces.inputs, d_list, s_list):
+            u[0] = dd
+            u[1] = ss
+        if self.diverged:
+            return
+        before = [w.number for w in self._warn]
+        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+        for w, n0, kind in zip(self._warn, before, _WARNINGS):
+            if w.number != n0:
+                self._diverge(f"MuJoCo warning {kind.name} at t = {self.data.time:.3f} s")
+                break
+        if not self.diverged:
+            qp = self.data.qpos
+            if not (math.isfinite(float(qp.sum())) and math.isfinite(float(self.data.qvel.sum()))):
+                self._diverge(f"non-finite state at t = {self.data.time:.3f} s")
+        if self.options.visual_wheels and not self.diverged:
+            self._update_wheels()
+
+    def _diverge(self, reason: str) -> None:
+        self.diverged = True
+        self.diverge_reason = reason
+
+    def _update_wheels(self) -> None:
+        """Spin the wheels with vx and turn the front wheels by the steering angle (visual)."""
+        if not self.options.visual_wheels:
+            return
+        qp = self.data.qpos.tolist()
+        qv = self.data.qvel.tolist()
+        c = WHEEL_BASE_QUAT[0]  # base quaternion (c, c, 0, 0): cylinder axis along body y
+        out: list[float] = []
+        for i, (a, b) in enumerate(zip(self._qadr_list, self._dadr_list)):
+            qw, qx, qy, qz = qp[a + 3], qp[a + 4], qp[a + 5], qp[a + 6]
+            vx = ((1.0 - 2.0 * (qy * qy + qz * qz)) * qv[b] + 2.0 * (qx * qy + qw * qz) * qv[b + 1]
+                  + 2.0 * (qx * qz - qw * qy) * qv[b + 2])  # fmt: skip
+            th = (self._wheel_angle_list[i] + vx * self.control_dt / self._wheel_r_list[i]) % (
+                2.0 * math.pi
+            )
+            self._wheel_angle_list[i] = th
+            cw, sw = math.cos(th / 2.0), math.sin(th / 2.0)
+            rw, rx, ry, rz = cw * c, cw * c, sw * c, -sw * c  # spin(th about y) * base
+            half = self._forces.inputs[i][1] / 2.0
+            cd, sd = math.cos(half), math.sin(half)
+            front = (cd * rw - sd * rz, cd * rx - sd * ry, cd * ry + sd * rx, cd * rz + sd * rw)
+            out += front + front + (rw, rx, ry, rz, rw, rx, ry, rz)
+        self.model.geom_quat[self._wheel_ids_flat] = np.reshape(out, (-1, 4))
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Unregister the tire forces from the control callback (also done on garbage
+        collection). The world cannot be stepped meaningfully afterwards."""
+        self._finalizer()
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return not self._finalizer.alive
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        track = getattr(self.track, "name", None) if self.track is not None else None
+        return (
+            f"World(track={track!r}, cars={[p.name for p in self.cars]}, "
+            f"physics_dt={self.physics_dt}, control_dt={self.control_dt})"
+        )

@@ -1,0 +1,143 @@
+"""The process-global MuJoCo control callback that applies the tire forces of eq. 2.
+
+``mujoco.set_mjcb_control`` holds one function for the whole process. This module installs one
+dispatcher, :func:`_dispatch`, which finds the :class:`TireForces` registered for the ``MjData``
+being stepped (the Python bindings hand the callback the very ``MjData`` object that was
+stepped, so a dict keyed by its address finds it) and does nothing for unregistered data. Worlds
+register on build and unregister on ``close()`` or when garbage collected (``weakref.finalize``),
+so dropped worlds leave nothing behind and many worlds can share a process.
+
+Compiling a model while a Python callback is set fails in MuJoCo; :func:`compile_spec` and
+:func:`suspended` clear it around the compile and restore it after.
+
+Speed: the forces are computed in scalar :mod:`math` on Python floats (``tolist()`` once per
+call), from cached addresses; the generalized forces of all cars are written into
+``qfrc_applied`` in one slice assignment. numpy on these 3-element problems costs several times
+more (measured in ``bench/car.py`` and docs/vehicle.md).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import weakref
+from collections.abc import Iterator, Sequence
+
+import mujoco
+
+from mjrace.vehicle.dynamics import Coeffs, body_forces
+
+#: Registered force models by ``MjData._address``.
+_REGISTRY: dict[int, TireForces] = {}
+
+
+class TireForces:
+    """Tire forces of every car of one ``MjData``: state from qpos/qvel, forces to qfrc_applied.
+
+    ``inputs[i]`` is car ``i``'s ``[d, delta]`` (throttle, steering in rad), set by the World
+    before each control step. ``coeffs[i]`` is its :func:`~mjrace.vehicle.dynamics.model_coeffs`
+    tuple (swap it to change the tire scale without a recompile).
+    """
+
+    __slots__ = ("data", "qpos_adr", "dof_adr", "coeffs", "inputs", "_qpos", "_qvel", "_qfrc",
+                 "_lo", "_hi", "__weakref__")  # fmt: skip
+
+    def __init__(
+        self,
+        data: mujoco.MjData,
+        qpos_adr: Sequence[int],
+        dof_adr: Sequence[int],
+        coeffs: Sequence[Coeffs],
+    ) -> None:
+        self.data = data
+        self.qpos_adr = [int(a) for a in qpos_adr]
+        self.dof_adr = [int(a) for a in dof_adr]
+        self.coeffs = list(coeffs)
+        self.inputs = [[0.0, 0.0] for _ in self.qpos_adr]
+        self._qpos = data.qpos
+        self._qvel = data.qvel
+        self._qfrc = data.qfrc_applied
+        # all cars' dofs form one contiguous block when the cars are the model's free bodies
+        self._lo = min(self.dof_adr)
+        self._hi = max(self.dof_adr) + 6
+        if self._hi - self._lo != 6 * len(self.dof_adr):
+            raise ValueError("car dofs must be contiguous free joints")
+
+    def __call__(self) -> None:
+        qp = self._qpos.tolist()
+        qv = self._qvel.tolist()
+        out: list[float] = []
+        for a, b, c, u in zip(self.qpos_adr, self.dof_adr, self.coeffs, self.inputs):
+            qw, qx, qy, qz = qp[a + 3], qp[a + 4], qp[a + 5], qp[a + 6]
+            # body x and y axes in the world frame (columns 0, 1 of the rotation matrix)
+            exx = 1.0 - 2.0 * (qy * qy + qz * qz)
+            exy = 2.0 * (qx * qy + qw * qz)
+            exz = 2.0 * (qx * qz - qw * qy)
+            eyx = 2.0 * (qx * qy - qw * qz)
+            eyy = 1.0 - 2.0 * (qx * qx + qz * qz)
+            eyz = 2.0 * (qy * qz + qw * qx)
+            v0, v1, v2 = qv[b], qv[b + 1], qv[b + 2]
+            vx = exx * v0 + exy * v1 + exz * v2
+            vy = eyx * v0 + eyy * v1 + eyz * v2
+            fx, fy, mz = body_forces(c, vx, vy, qv[b + 5], u[0], u[1])
+            out += (fx * exx + fy * eyx, fx * exy + fy * eyy, fx * exz + fy * eyz, 0.0, 0.0, mz)
+        self._qfrc[self._lo : self._hi] = out
+
+
+def _dispatch(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    forces = _REGISTRY.get(data._address)
+    if forces is not None and forces.data is data:
+        forces()
+
+
+def _install() -> None:
+    if mujoco.get_mjcb_control() is not _dispatch:
+        mujoco.set_mjcb_control(_dispatch)
+
+
+def register(forces: TireForces) -> int:
+    """Dispatch mj_step calls on ``forces.data`` to ``forces``; returns the key for
+    :func:`unregister`."""
+    key = int(forces.data._address)
+    _REGISTRY[key] = forces
+    _install()
+    return key
+
+
+def unregister(key: int, forces: TireForces | None = None) -> None:
+    """Stop dispatching ``key`` (only if it still maps to ``forces`` when given)."""
+    current = _REGISTRY.get(key)
+    if current is not None and (forces is None or current is forces):
+        del _REGISTRY[key]
+
+
+def finalizer(owner: object, key: int, forces: TireForces) -> weakref.finalize:
+    """Unregister ``forces`` when ``owner`` is garbage collected (or the finalizer is called)."""
+    ref = weakref.ref(forces)
+
+    def _drop(key: int = key) -> None:
+        f = ref()
+        unregister(key, f)
+
+    return weakref.finalize(owner, _drop)
+
+
+def registered_count() -> int:
+    """How many MjData have tire forces registered (for leak tests)."""
+    return len(_REGISTRY)
+
+
+@contextlib.contextmanager
+def suspended() -> Iterator[None]:
+    """Clear the process-global control callback for the duration (compiles need that)."""
+    previous = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(None)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_control(previous)
+
+
+def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """``spec.compile()`` with the control callback cleared around it."""
+    with suspended():
+        return spec.compile()
