@@ -26,6 +26,7 @@ index  name            meaning
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -102,6 +103,8 @@ class RaceCore:
         self._geom_wall = np.zeros(ngeom, dtype=bool)
         self._geom_wall[np.asarray(self.world.wall_geom_ids, dtype=int)] = True
         self._ref_s = np.zeros(self.n_cars)
+        self._ref_e = np.zeros(self.n_cars)
+        self._ref_psi = np.zeros(self.n_cars)
         self._prev_e = np.zeros(self.n_cars)
         self._obs = np.zeros((self.n_cars, self.obs_dim), dtype=np.float32)
         self._targets = np.zeros((self.n_cars, 2))
@@ -121,6 +124,7 @@ class RaceCore:
         states = self.world.car_states()
         self.race.reset(states)
         self._ref_s = self.reference.to_frenet(states[:, :2])[0]
+        self._project_reference(states)
         self._prev_e = np.array([r.e for r in self.race.records])
         self.violation_sq[:] = 0.0
         self.n_clipped = 0
@@ -166,9 +170,8 @@ class RaceCore:
             )
         states = self.world.car_states()
         wall_contact, car_contact = self._contacts()
-        ref_s, ref_e = self.reference.to_frenet(states[:, :2], s_hint=self._ref_s)
-        self._ref_s = ref_s
-        ev = self.race.update(states, self.dt, wall_contact, car_contact, np.abs(ref_e))
+        self._project_reference(states)
+        ev = self.race.update(states, self.dt, wall_contact, car_contact, np.abs(self._ref_e))
         ranges, hits = self.lidar.scan(self.rng)
         alphas = self.world.slip_angles()
         cfg = self.config.reward
@@ -179,7 +182,7 @@ class RaceCore:
             if done_before[i]:
                 terms.append(dict.fromkeys(TERMS, 0.0))
                 continue
-            kappa = float(self.track.curvature(np.array(rec.s)))
+            kappa = self.track.heading_curvature_at(rec.s)[1]
             d_tc = 0.0
             if ev.checkpoint_crossed[i]:
                 d_tc = checkpoint_distance(
@@ -233,38 +236,44 @@ class RaceCore:
             cars[c2[both], c1[both]] = True
         return wall, cars
 
+    def _project_reference(self, states: np.ndarray) -> None:
+        """Frenet (s, e) and heading of every car on the reference line (scalar fast path)."""
+        ref = self.reference
+        for i in range(self.n_cars):
+            s_i, e_i = ref.project_near(float(states[i, 0]), float(states[i, 1]), float(self._ref_s[i]))
+            self._ref_s[i] = s_i
+            self._ref_e[i] = e_i
+            self._ref_psi[i] = ref.heading_curvature_at(s_i)[0]
+
     def _compute_obs(self, states: np.ndarray) -> None:
         oc = self.config.observation
         obs = self._obs
-        ref_s = self._ref_s
-        ref_xy = self.reference.xy(ref_s)
-        ref_n = self.reference.normal(ref_s)
-        e1 = np.sum((states[:, :2] - ref_xy) * ref_n, axis=1)
-        e2 = _wrap_angle(states[:, 2] - self.reference.heading(ref_s))
-        rng_m = self.config.lidar.range_m
+        e2 = _wrap_angle(states[:, 2] - self._ref_psi)
+        inv_range = 1.0 / self.config.lidar.range_m
+        inv_opp = 1.0 / oc.opponent_range_m
         for i in range(self.n_cars):
-            x, y, yaw, vx, vy, om = states[i]
+            x, y, yaw, vx, vy, om = states[i].tolist()
             if self.n_cars > 1:
                 j = self._nearest_opponent(states, i)
                 dx, dy = states[j, 0] - x, states[j, 1] - y
-                c, s = np.cos(yaw), np.sin(yaw)
-                fx, fy = c * dx + s * dy, -s * dx + c * dy
-                opp = np.clip(np.array([fx, fy]) / oc.opponent_range_m, -1.0, 1.0)
+                c, s = math.cos(yaw), math.sin(yaw)
+                ox = min(1.0, max(-1.0, (c * dx + s * dy) * inv_opp))
+                oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
             else:
-                opp = np.array([1.0, 0.0])
+                ox, oy = 1.0, 0.0
             e_center = self.race.records[i].e
             obs[i, :9] = (
                 vx / oc.v_scale_mps,
                 vy / oc.vy_scale_mps,
                 om / oc.omega_scale,
-                e1[i] / oc.e_scale_m,
-                e2[i] / np.pi,
-                opp[0],
-                opp[1],
+                self._ref_e[i] / oc.e_scale_m,
+                e2[i] / math.pi,
+                ox,
+                oy,
                 (self._targets[i, 0] - e_center) / oc.e_scale_m,
                 self._targets[i, 1] / oc.v_scale_mps,
             )
-            obs[i, 9:] = self.lidar.ranges[i] / rng_m
+        obs[:, 9:] = self.lidar.ranges * inv_range
         np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
         np.clip(obs, -oc.clip, oc.clip, out=obs)
 

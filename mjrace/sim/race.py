@@ -255,8 +255,8 @@ class Race:
         t = self.time
         cfg = self.config
         cp_len = self.checkpoint_length
-        hint = np.array([r.s for r in self.records])
-        s, e = self.track.to_frenet(states[:, :2], s_hint=hint)
+        L = self.track.length
+        half = 0.5 * L
         ev = StepEvents(
             checkpoint_crossed=np.zeros(n, dtype=int),
             checkpoint_dt=np.zeros(n),
@@ -266,11 +266,15 @@ class Race:
             rear_end=np.zeros(n, dtype=bool),
             progress_delta=np.zeros(n),
         )
+        xy = states[:, :2].tolist()
+        se = [self.track.project_near(p[0], p[1], r.s) for p, r in zip(xy, self.records)]
+        s = np.array([v[0] for v in se])
+        e = np.array([v[1] for v in se])
         wl = self.track.width_left(s)
         wr = self.track.width_right(s)
         for i, rec in enumerate(self.records):
-            d = float(self.track.progress_delta(s[i], rec.s))
-            rec.s, rec.e = float(s[i]), float(e[i])
+            d = (se[i][0] - rec.s + half) % L - half
+            rec.s, rec.e = se[i]
             ev.progress_delta[i] = d
             if rec.done:
                 continue

@@ -19,6 +19,7 @@ positive when the left edge is higher than the right edge).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -64,6 +65,10 @@ class _UniformSpline:
         self._x = np.asarray(spline.x)[:-1]
         self._inv_h = 1.0 / step
         self._last = len(self._x) - 1
+        self.step = step
+        # Per-interval coefficients as Python floats for the scalar path (one car, one point).
+        self.rows = np.concatenate([c[0], c[1], c[2], c[3]], axis=1).tolist()
+        self.knots = self._x.tolist()
 
     def _locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = np.minimum((s * self._inv_h).astype(np.intp), self._last)
@@ -303,20 +308,74 @@ class Track:
             s = self._s_lookup[idx]
         else:
             s = self._nearest_near_hint(p2, np.broadcast_to(s_hint, lead).reshape(-1))
+        px, py = p2[:, 0], p2[:, 1]
+        lim = self.sampling.lookup_step_m
         for _ in range(self.sampling.newton_steps):
             c, d1, d2 = self._xy.all(s)
-            r = c - p2
-            g = np.sum(r * d1, axis=1)
-            h = np.sum(d1 * d1, axis=1) + np.sum(r * d2, axis=1)
-            h = np.where(h > 1e-6, h, 1.0)
-            step = np.clip(g / h, -self.sampling.lookup_step_m, self.sampling.lookup_step_m)
+            rx, ry = c[:, 0] - px, c[:, 1] - py
+            g = rx * d1[:, 0] + ry * d1[:, 1]
+            h = d1[:, 0] ** 2 + d1[:, 1] ** 2 + rx * d2[:, 0] + ry * d2[:, 1]
+            step = np.clip(g / np.maximum(h, 1e-6), -lim, lim)
             s = np.mod(s - step, self.length)
-        c = self._xy(s)
-        t = self._xy(s, 1)
-        t /= np.linalg.norm(t, axis=1, keepdims=True)
-        r = p2 - c
-        e = t[:, 0] * r[:, 1] - t[:, 1] * r[:, 0]
+        c, t, _ = self._xy.all(s)
+        tn = np.hypot(t[:, 0], t[:, 1])
+        e = (t[:, 0] * (py - c[:, 1]) - t[:, 1] * (px - c[:, 0])) / tn
         return s.reshape(lead), e.reshape(lead)
+
+    def project_near(self, x: float, y: float, s_hint: float) -> tuple[float, float]:
+        """Frenet ``(s, e)`` of one point near ``s_hint``: scalar Newton steps from the hint.
+
+        The fast path of the control loop (a few microseconds): a car moves well under a metre per
+        control step, so Newton's method started at the previous ``s`` converges in two or three
+        iterations. When it does not (a jump, a far hint), it falls back to :meth:`to_frenet`.
+        """
+        sp = self._xy
+        rows, inv_h, last, knots = sp.rows, sp._inv_h, sp._last, sp.knots
+        L = self.length
+        s = s_hint % L
+        for _ in range(self.sampling.newton_steps + 3):
+            i = min(int(s * inv_h), last)
+            ax, ay, bx, by, cx, cy, dx, dy = rows[i]
+            t = s - knots[i]
+            px = ((ax * t + bx) * t + cx) * t + dx
+            py = ((ay * t + by) * t + cy) * t + dy
+            tx = (3.0 * ax * t + 2.0 * bx) * t + cx
+            ty = (3.0 * ay * t + 2.0 * by) * t + cy
+            rx, ry = px - x, py - y
+            g = rx * tx + ry * ty
+            h = tx * tx + ty * ty + rx * (6.0 * ax * t + 2.0 * bx) + ry * (6.0 * ay * t + 2.0 * by)
+            step = g / h if h > 1e-6 else g
+            if abs(step) > 2.0:
+                break
+            s = (s - step) % L
+            if abs(step) < 1e-7:
+                tn = math.hypot(tx, ty)
+                return s, (tx * (y - py) - ty * (x - px)) / tn
+        else:
+            i = min(int(s * inv_h), last)
+            ax, ay, bx, by, cx, cy, dx, dy = rows[i]
+            t = s - knots[i]
+            px = ((ax * t + bx) * t + cx) * t + dx
+            py = ((ay * t + by) * t + cy) * t + dy
+            tx = (3.0 * ax * t + 2.0 * bx) * t + cx
+            ty = (3.0 * ay * t + 2.0 * by) * t + cy
+            return s, (tx * (y - py) - ty * (x - px)) / math.hypot(tx, ty)
+        ss, ee = self.to_frenet(np.array([x, y]), s_hint=np.array(s_hint))
+        return float(ss), float(ee)
+
+    def heading_curvature_at(self, s: float) -> tuple[float, float]:
+        """Heading ``psi`` and curvature ``kappa`` at one arc length (scalar fast path)."""
+        sp = self._xy
+        s = s % self.length
+        i = min(int(s * sp._inv_h), sp._last)
+        ax, ay, bx, by, cx, cy, _, _ = sp.rows[i]
+        t = s - sp.knots[i]
+        tx = (3.0 * ax * t + 2.0 * bx) * t + cx
+        ty = (3.0 * ay * t + 2.0 * by) * t + cy
+        ux = 6.0 * ax * t + 2.0 * bx
+        uy = 6.0 * ay * t + 2.0 * by
+        n2 = tx * tx + ty * ty
+        return math.atan2(ty, tx), (tx * uy - ty * ux) / (n2 * math.sqrt(n2))
 
     def _nearest_near_hint(self, p2: np.ndarray, hint: np.ndarray) -> np.ndarray:
         n = len(self._s_lookup)
@@ -324,7 +383,8 @@ class Track:
         i0 = np.round(self.wrap(hint) / self.length * n).astype(int)
         offs = np.arange(-span, span + 1)
         idx = (i0[:, None] + offs[None, :]) % n
-        d = np.sum((self._xy_lookup[idx] - p2[:, None, :]) ** 2, axis=2)
+        q = self._xy_lookup[idx]
+        d = (q[..., 0] - p2[:, None, 0]) ** 2 + (q[..., 1] - p2[:, None, 1]) ** 2
         return self._s_lookup[idx[np.arange(len(p2)), np.argmin(d, axis=1)]]
 
     def progress_delta(self, s_new: np.ndarray | float, s_old: np.ndarray | float) -> np.ndarray:
