@@ -30,11 +30,12 @@ from mjrace.tracks.validate import ValidationConfig, validate_track
 TUM_COLUMNS: tuple[str, ...] = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 EXTRA_COLUMNS: tuple[str, ...] = ("z_m", "bank_rad")
 
-#: Validation applied to files. Surveyed centerlines of real circuits (e.g. the Norisring
-#: hairpin) reach the fold condition ``|kappa| w = 1`` within a fraction of a percent because of
-#: noise in the data; a 2 % excess makes a kink of well under a centimetre, not a crossing, so
-#: files tolerate it. Self-intersections are never tolerated.
-FILE_VALIDATION = ValidationConfig(fold_margin=1.02)
+#: Validation applied to files. Surveyed centerlines of real circuits reach the fold condition
+#: ``|kappa| w = 1`` over a few centimetres because of noise in the data (the Norisring hairpin:
+#: 1.0007 at full scale, up to 1.05 once scaled by 0.1, where the spline knots fall elsewhere).
+#: Such an excess makes a sub-centimetre kink in the inner boundary, not a crossing, so files
+#: tolerate up to 10 %; self-intersections of the boundaries are never tolerated.
+FILE_VALIDATION = ValidationConfig(fold_margin=1.1)
 
 
 def _parse_header(line: str, path: Path, lineno: int) -> int:
