@@ -947,6 +947,21 @@ class Match:
                     m = moves[int(u / epsilon * len(moves)) % len(moves)]
             state = self.apply(state, p, m)
 
+    def greedy_rollout(self, state: tuple, ego_order: str) -> tuple:
+        """A deterministic default-policy game in which the ego ranks its moves by
+        ``ego_order`` (``raceline`` or ``min_time``); the search starts from these so that its
+        plan is never worse than either greedy line."""
+        own = self._succ
+        g = self.game
+        self._succ = (g.successor_cache(0, self.wear_bins[0], ego_order), own[1])
+        saved = self.orders
+        self.orders = (ego_order, saved[1])
+        try:
+            return self.rollout(state, lambda: 1.0, 0.0)
+        finally:
+            self._succ = own
+            self.orders = saved
+
     def forced(self, p: int) -> bool:
         """Whether player ``p``'s moves are decided by the default policy, not by the tree."""
         return p == 1 and self.model == "greedy"

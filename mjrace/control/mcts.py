@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mjrace.control.game import Match, PlayerState
+from mjrace.control.game import OBJECTIVES, Match, PlayerState
 from mjrace.errors import ConfigError
 
 
@@ -126,6 +126,15 @@ def search(match: Match, config: MCTSConfig | None = None) -> SearchResult:
     hi = [-math.inf, -math.inf]
     best_r = -math.inf
     best_final = None
+    # Seed the best-seen plan with the deterministic greedy lines of both objectives.
+    if root.mover >= 0:
+        for order in OBJECTIVES:
+            final = match.greedy_rollout(root.state, order)
+            r0, r1 = match.returns(final)
+            lo = [min(lo[0], r0), min(lo[1], r1)]
+            hi = [max(hi[0], r0), max(hi[1], r1)]
+            if r0 > best_r:
+                best_r, best_final = r0, final
     it = 0
     max_it = cfg.iterations if cfg.iterations is not None else 1 << 62
     deadline = t_start + cfg.time_budget_s if cfg.time_budget_s is not None else None
