@@ -79,7 +79,13 @@ def main() -> None:
     for _ in range(2000):
         tr.to_frenet(one)
     dt_one = (time.perf_counter() - t0) / 2000
+    x, y = float(one[0]), float(one[1])
+    t0 = time.perf_counter()
+    for _ in range(5000):
+        tr.project_near(x, y, float(s[0]) + 0.3)
+    dt_fast = (time.perf_counter() - t0) / 5000
     out["frenet"] = {
+        "project_near_us": round(1e6 * dt_fast, 1),
         "points_per_s": round(n / dt), "points_per_s_with_hint": round(n / dt_hint),
         "single_point_us": round(1e6 * dt_one, 1),
         "max_error_mm": round(1e3 * float(max(np.abs(tr.progress_delta(s2, s)).max(),

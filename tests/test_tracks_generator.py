@@ -94,3 +94,15 @@ def test_bad_arguments_raise_track_error():
         generate_track(0, "cw", "wild")
     with pytest.raises(TrackError, match="seed"):
         generate_track(-1)
+
+
+def test_fast_scalar_frenet_matches_under_1mm():
+    tr = generate_track(5, "ccw", "steep")
+    rng = np.random.default_rng(3)
+    s = rng.uniform(0, tr.length, 400)
+    e = rng.uniform(-3.4, 3.4, 400)
+    xy = tr.to_cartesian(s, e)
+    for (x, y), si, ei in zip(xy, s, e):
+        for hint in (si + 0.5, si - 5.0):
+            s2, e2 = tr.project_near(float(x), float(y), hint)
+            assert abs(tr.progress_delta(s2, si)) < 1e-3 and abs(e2 - ei) < 1e-3
