@@ -28,14 +28,17 @@ class RacelineConfig:
         trust_region_m: largest change of an offset in one iteration (m); ``None``: a quarter of
             the mean corridor width. Keeps the Gauss-Newton steps inside the region where the
             linearisation holds.
+        arc_length_weighting: weight each sample's squared curvature by the line length it
+            stands for (integral of kappa^2 ds rather than a plain sum over samples).
         regularisation: weight of ``sum(alpha^2)`` relative to the (normalised) curvature term;
             makes straights (where every straight line has zero curvature) well posed.
         osqp_eps_abs: OSQP absolute tolerance.
         osqp_eps_rel: OSQP relative tolerance.
         osqp_max_iter: OSQP iteration cap.
-        active_set_polish: refine each OSQP solution exactly with a primal-dual active-set
-            step (sparse direct solves); OSQP alone converges slowly on this ill-conditioned QP.
-        polish_max_iter: active-set updates at most in that refinement.
+        active_set_polish: refine each OSQP solution with projected Newton steps (sparse
+            direct solves on the free variables); OSQP alone converges slowly on this
+            ill-conditioned QP and leaves the straights near the centerline.
+        polish_max_iter: projected Newton steps at most in that refinement.
         min_time: run the minimum-time refinement (see :mod:`mjrace.raceline.mintime`).
         min_time_weights: weights of the path-length term tried by the refinement, relative to
             the curvature term (both normalised); the best lap time wins.
@@ -56,12 +59,13 @@ class RacelineConfig:
     offset_tol_m: float = 1e-3
     fail_curvature_tol: float = 0.2
     trust_region_m: float | None = None
-    regularisation: float = 1e-6
+    arc_length_weighting: bool = True
+    regularisation: float = 1e-9
     osqp_eps_abs: float = 1e-3
     osqp_eps_rel: float = 1e-3
     osqp_max_iter: int = 20000
     active_set_polish: bool = True
-    polish_max_iter: int = 8
+    polish_max_iter: int = 25
     min_time: bool = True
     min_time_weights: tuple[float, ...] = field(
         default=(1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)

@@ -16,12 +16,16 @@ Heilmeier's QP linearises ``kappa`` around the centerline by freezing the first 
 We linearise fully (Gauss-Newton): ``kappa(alpha) ~ kappa(alpha_k) + J_k (alpha - alpha_k)``
 with the exact, tri-diagonal (periodic) Jacobian ``J_k``, and solve
 
-    min_alpha  |kappa_k + J_k (alpha - alpha_k)|^2 / c_k + rho |alpha|^2
+    min_alpha  |kappa_k + J_k (alpha - alpha_k)|_W^2 / c_k + rho |alpha|^2
                + eps |segments(alpha)|^2 / c_l
     s.t.       corridor bounds,  |alpha - alpha_k| <= trust region
 
 then re-linearise at the new line until the gap between the linearised and the true curvature
 of the new line (the *curvature error*) is small. ``c_k`` and ``c_l`` normalise the two terms.
+``W = diag(|p'_i| / h)`` (frozen at each iterate) weights each sample by the length of line it
+stands for, so the objective approximates the integral of ``kappa^2`` along the racing line
+rather than a sum over samples (which would favour the outside of hairpins, where the samples
+along the normals spread out).
 ``eps = 0`` is the minimum-curvature line; ``eps > 0`` adds the (exactly quadratic) sum of
 squared segment lengths, the shortest-path term of Braghin et al. 2008, used by the minimum-time
 refinement. All matrices are sparse and banded; OSQP (through qpsolvers) solves each QP in
@@ -176,42 +180,58 @@ def _segment_operator(corr: Corridor) -> tuple[sp.csc_matrix, np.ndarray]:
 
 
 def polish_box_qp(
-    pmat: sp.spmatrix, qvec: np.ndarray, lb: np.ndarray, ub: np.ndarray, x0: np.ndarray,
+    pmat: sp.spmatrix,
+    qvec: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    x0: np.ndarray,
     max_iter: int,
-) -> np.ndarray | None:
-    """Exact solution of ``min 1/2 x^T P x + q^T x`` on the box ``lb <= x <= ub`` by the
-    primal-dual active-set method (Hintermueller, Ito and Kunisch 2002) started from ``x0``.
+    rel_decrease_tol: float = 1e-12,
+) -> np.ndarray:
+    """Refine ``x0`` towards the exact minimiser of ``1/2 x^T P x + q^T x`` on ``lb <= x <= ub``
+    with Bertsekas' (1982) projected Newton method.
 
-    OSQP (first-order ADMM) reaches the right active set quickly but converges slowly on the
-    ill-conditioned curvature Hessian (its smooth modes have eigenvalues ~ N^-4). Given the set,
-    the optimum is one sparse banded linear solve; a few active-set updates fix a wrong guess.
-    Returns ``None`` when the active set does not settle in ``max_iter`` updates (the caller
-    keeps OSQP's solution).
+    OSQP (first-order ADMM) gets close quickly but converges very slowly on the curvature
+    Hessian, whose smooth modes have eigenvalues ~ N^-4 relative to the rough ones: exactly the
+    long sweeps across straights that set up the next corner. Each projected Newton step solves
+    the banded system on the variables not held at a bound (a sparse direct solve) and backtracks
+    along the projected arc, so the objective decreases monotonically; it stops when the relative
+    decrease falls below ``rel_decrease_tol`` or after ``max_iter`` steps.
     """
     pm = sp.csr_matrix(pmat)
-    c = float(np.mean(pm.diagonal()))
     x = np.clip(x0, lb, ub)
-    lam = pm @ x + qvec
-    act_l = lam + c * (lb - x) > 0
-    act_u = lam + c * (ub - x) < 0
+
+    def f(z: np.ndarray) -> float:
+        return float(0.5 * z @ (pm @ z) + qvec @ z)
+
+    fx = f(x)
     for _ in range(max_iter):
-        free = ~(act_l | act_u)
-        x = np.where(act_l, lb, np.where(act_u, ub, 0.0))
-        idx = np.flatnonzero(free)
+        g = pm @ x + qvec
+        pgn = float(np.max(np.abs(x - np.clip(x - g, lb, ub))))
+        if pgn == 0.0:
+            break
+        eps_b = min(1e-3, pgn)
+        bind = ((x <= lb + eps_b) & (g > 0)) | ((x >= ub - eps_b) & (g < 0))
+        idx = np.flatnonzero(~bind)
+        d = np.zeros_like(x)
         if len(idx):
-            rhs = -qvec[idx] - pm[idx] @ x
-            sub = pm[idx][:, idx].tocsc()
-            x[idx] = spla.spsolve(sub, rhs)
-        lam = pm @ x + qvec
-        lam[free] = 0.0
-        new_l = lam + c * (lb - x) > 0
-        new_u = lam + c * (ub - x) < 0
-        if np.array_equal(new_l, act_l) and np.array_equal(new_u, act_u):
-            if np.all(np.isfinite(x)):
-                return np.clip(x, lb, ub)
-            return None
-        act_l, act_u = new_l, new_u
-    return None
+            d[idx] = -spla.spsolve(pm[idx][:, idx].tocsc(), g[idx])
+        if not np.all(np.isfinite(d)):
+            break
+        step, xn, fn = 1.0, x, fx
+        for _ in range(30):
+            xn = np.clip(x + step * d, lb, ub)
+            fn = f(xn)
+            if fn <= fx + 1e-4 * float(g @ (xn - x)):
+                break
+            step *= 0.5
+        if fn >= fx:
+            break
+        done = fx - fn <= rel_decrease_tol * max(abs(fx), 1e-300)
+        x, fx = xn, fn
+        if done:
+            break
+    return x
 
 
 class MinCurvatureSolver:
@@ -251,8 +271,17 @@ class MinCurvatureSolver:
             p = corr.points(alpha)
             kappa, jac = curvature_jacobian(p, corr.normal)
             c = kappa - jac @ alpha
-            pmat = (jac.T @ jac) / self._c_k + reg
-            qvec = (jac.T @ c) / self._c_k
+            if cfg.arc_length_weighting:
+                # sum kappa_i^2 ds_i / h approximates the integral of kappa^2 over the line's
+                # own arc length; unweighted, points bunching on the inside of a hairpin would
+                # count more and push the line to the outside.
+                d1 = 0.5 * (np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0))
+                wts = np.linalg.norm(d1, axis=1) / corr.step
+                jw = sp.diags(wts) @ jac
+            else:
+                jw = jac
+            pmat = (jw.T @ jac) / self._c_k + reg
+            qvec = (jw.T @ c) / self._c_k
             if length_weight > 0:
                 pmat = pmat + (length_weight / self._c_l) * self._ltl
                 qvec = qvec + (length_weight / self._c_l) * self._ltl0
@@ -268,7 +297,7 @@ class MinCurvatureSolver:
                 eps_abs=cfg.osqp_eps_abs,
                 eps_rel=cfg.osqp_eps_rel,
                 max_iter=cfg.osqp_max_iter,
-                polish=True,
+                polishing=False,
                 verbose=False,
             )
             if x is None or not np.all(np.isfinite(x)):
@@ -279,8 +308,7 @@ class MinCurvatureSolver:
                     f"({corr.ub[i] - corr.lb[i]:.3g} m of room)"
                 )
             if cfg.active_set_polish:
-                xp = polish_box_qp(pmat, qvec, lb, ub, x, cfg.polish_max_iter)
-                x = x if xp is None else xp
+                x = polish_box_qp(pmat, qvec, lb, ub, x, cfg.polish_max_iter)
             x = np.clip(x, corr.lb, corr.ub)
             k_true = discrete_curvature(corr.points(x))
             err_vec = np.abs(k_true - (c + jac @ x))
