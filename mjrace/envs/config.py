@@ -74,6 +74,32 @@ class TargetConfig:
             )
 
 
+def _default_shield():
+    from mjrace.control.cbf import CBFConfig
+
+    return CBFConfig()
+
+
+@dataclass(frozen=True)
+class ShieldConfig:
+    """The CBF safety shield inside the environment (DESIGN.md "CBF", paper eq. 5).
+
+    Attributes:
+        enabled: filter the actions through the shield before they reach the car.
+        cars: ``"ego"`` (car 0 only: the learner) or ``"all"``.
+        shield: the shield's own parameters (:class:`~mjrace.control.cbf.CBFConfig`); its
+            lambdas decay with the curriculum's ``t_s``.
+    """
+
+    enabled: bool = False
+    cars: str = "ego"
+    shield: Any = field(default_factory=_default_shield)
+
+    def __post_init__(self) -> None:
+        if self.cars not in ("ego", "all"):
+            raise ConfigError(f"ShieldConfig.cars must be 'ego' or 'all', got {self.cars!r}")
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines a racing environment.
@@ -92,6 +118,7 @@ class EnvConfig:
         reward: reward weights (:class:`~mjrace.envs.reward.RewardConfig`).
         observation: observation content and scales.
         target: high-level target source.
+        cbf: the CBF safety shield (off by default; the curriculum turns it on in training).
         render_width: width of rendered frames in pixels.
         render_height: height of rendered frames in pixels.
     """
@@ -109,6 +136,7 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
+    cbf: ShieldConfig = field(default_factory=ShieldConfig)
     render_width: int = 480
     render_height: int = 360
 
@@ -121,18 +149,22 @@ class EnvConfig:
             raise ConfigError(f"EnvConfig.t_s must be in [0, 1], got {self.t_s}")
 
 
-_SECTIONS = {f.name for f in dataclasses.fields(EnvConfig)} - {
-    "track", "track_scale", "car", "n_cars", "physics_dt", "control_dt", "t_s",
-    "raceline_width_m", "render_width", "render_height",
-}
-
-
 def _replace(obj: Any, overrides: dict[str, Any], where: str) -> Any:
+    """``obj`` with ``overrides``; a dict given for a dataclass field overrides it recursively."""
     names = {f.name for f in dataclasses.fields(obj)}
     unknown = sorted(set(overrides) - names)
     if unknown:
         raise ConfigError(f"unknown {where} option(s) {unknown}; valid: {sorted(names)}")
-    return dataclasses.replace(obj, **overrides)
+    resolved = {}
+    for key, value in overrides.items():
+        current = getattr(obj, key)
+        if isinstance(value, dict) and dataclasses.is_dataclass(current):
+            value = _replace(current, value, f"{where}.{key}")
+        resolved[key] = value
+    try:
+        return dataclasses.replace(obj, **resolved)
+    except TypeError as exc:
+        raise ConfigError(f"bad {where} option: {exc}") from None
 
 
 def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
@@ -141,11 +173,4 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
     A section (``race``, ``lidar``, ``reward``, ``observation``, ``target``) may be given as a
     dataclass instance or as a dict of its fields to override.
     """
-    cfg = config or EnvConfig()
-    top: dict[str, Any] = {}
-    for key, value in overrides.items():
-        if key in _SECTIONS and isinstance(value, dict):
-            top[key] = _replace(getattr(cfg, key), value, key)
-        else:
-            top[key] = value
-    return _replace(cfg, top, "environment")
+    return _replace(config or EnvConfig(), overrides, "environment")

@@ -26,6 +26,7 @@ index  name            meaning
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -56,6 +57,101 @@ class StepResult:
     clipped: np.ndarray
 
 
+class Observer:
+    """Builds the observation vectors of a race, for one observation/target configuration.
+
+    The environment owns one (its configuration); an agent that needs a different view of the
+    same race (a policy trained without the racing line, a planner-driven target) builds its own
+    from the :class:`RaceCore` (``AgentContext.extras["core"]``).
+
+    Args:
+        core: the race.
+        observation: what the observation holds (:class:`~mjrace.envs.config.ObservationConfig`).
+        target: where the high-level target comes from (:class:`~mjrace.envs.config.TargetConfig`).
+    """
+
+    def __init__(self, core: RaceCore, observation, target) -> None:
+        from mjrace.envs.targets import make_target_provider
+
+        self.core = core
+        self.config = observation
+        self.n_cars = core.n_cars
+        if observation.reference == "raceline":
+            if core.raceline is None:
+                raise ValueError("observation.reference='raceline' needs a racing line")
+            self.reference = core.raceline.path
+        else:
+            self.reference = core.track
+        self.targets = make_target_provider(target, core)
+        self.obs_dim = len(OBS_FIELDS) + core.n_rays
+        self.ref_s = np.zeros(self.n_cars)
+        self.ref_e = np.zeros(self.n_cars)
+        self.ref_psi = np.zeros(self.n_cars)
+        self.target_values = np.zeros((self.n_cars, 2))
+        self.obs = np.zeros((self.n_cars, self.obs_dim), dtype=np.float32)
+        self._time = -1.0
+
+    def reset(self, states: np.ndarray) -> np.ndarray:
+        self.ref_s = np.asarray(self.reference.to_frenet(states[:, :2])[0], dtype=float).reshape(-1)
+        self.targets.reset()
+        self._time = -1.0
+        return self.update(states)
+
+    def project(self, states: np.ndarray) -> None:
+        """Frenet (s, e) and heading of every car on the reference line (scalar fast path)."""
+        ref = self.reference
+        for i in range(self.n_cars):
+            s_i, e_i = ref.project_near(float(states[i, 0]), float(states[i, 1]), float(self.ref_s[i]))
+            self.ref_s[i] = s_i
+            self.ref_e[i] = e_i
+            self.ref_psi[i] = ref.heading_curvature_at(s_i)[0]
+
+    def update(self, states: np.ndarray) -> np.ndarray:
+        """Observations ``(n_cars, obs_dim)`` at ``states`` (computed once per race time)."""
+        t = self.core.race.time
+        if t == self._time:
+            return self.obs
+        self._time = t
+        self.project(states)
+        self.target_values = self.targets.update(states)
+        oc = self.config
+        obs = self.obs
+        e2 = _wrap_angle(states[:, 2] - self.ref_psi)
+        inv_opp = 1.0 / oc.opponent_range_m
+        records = self.core.race.records
+        for i in range(self.n_cars):
+            x, y, yaw, vx, vy, om = states[i].tolist()
+            if self.n_cars > 1:
+                j = _nearest_other(states, i)
+                dx, dy = states[j, 0] - x, states[j, 1] - y
+                c, s = math.cos(yaw), math.sin(yaw)
+                ox = min(1.0, max(-1.0, (c * dx + s * dy) * inv_opp))
+                oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
+            else:
+                ox, oy = 1.0, 0.0
+            obs[i, :9] = (
+                vx / oc.v_scale_mps,
+                vy / oc.vy_scale_mps,
+                om / oc.omega_scale,
+                self.ref_e[i] / oc.e_scale_m,
+                e2[i] / math.pi,
+                ox,
+                oy,
+                (self.target_values[i, 0] - records[i].e) / oc.e_scale_m,
+                self.target_values[i, 1] / oc.v_scale_mps,
+            )
+        obs[:, 9:] = self.core.lidar.ranges * (1.0 / self.core.config.lidar.range_m)
+        np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
+        np.clip(obs, -oc.clip, oc.clip, out=obs)
+        return obs
+
+
+def _nearest_other(states: np.ndarray, i: int) -> int:
+    d = (states[:, 0] - states[i, 0]) ** 2 + (states[:, 1] - states[i, 1]) ** 2
+    d[i] = np.inf
+    return int(np.argmin(d))
+
+
 class RaceCore:
     """World + race + lidar + targets + observations + rewards for ``n_cars`` cars.
 
@@ -73,9 +169,7 @@ class RaceCore:
         self.track = track if track is not None else env_assets.track(config.track, config.track_scale)
         self.car = env_assets.car(config.car)
         self.raceline = raceline
-        if raceline is None and (
-            config.observation.reference == "raceline" or config.target.source != "none"
-        ):
+        if raceline is None:
             self.raceline = env_assets.raceline(self.track, self.car, config.raceline_width_m)
         self.world = World(
             self.track,
@@ -92,26 +186,40 @@ class RaceCore:
         self.lidar = Lidar(self.world, config.lidar)
         self.n_rays = self.lidar.n_rays
         self.obs_dim = len(OBS_FIELDS) + self.n_rays
-        self.reference = self.raceline.path if config.observation.reference == "raceline" else self.track
-        from mjrace.envs.targets import make_target_provider
-
-        self.targets = make_target_provider(config.target, self)
+        self.observer = Observer(self, config.observation, config.target)
+        # The racing-line distance metric always uses the racing line, whatever the observation.
+        self._metric = (
+            self.observer if config.observation.reference == "raceline"
+            else Observer(self, dataclasses.replace(config.observation, reference="raceline"),
+                          dataclasses.replace(config.target, source="none"))
+        )
+        self.shields = self._make_shields()
         # Geom lookups for contact classification (cached once).
         ngeom = self.model.ngeom
         self._geom_car = np.full(ngeom, -1, dtype=int)
         self._geom_car[np.asarray(self.world.chassis_geom_ids, dtype=int)] = np.arange(self.n_cars)
         self._geom_wall = np.zeros(ngeom, dtype=bool)
         self._geom_wall[np.asarray(self.world.wall_geom_ids, dtype=int)] = True
-        self._ref_s = np.zeros(self.n_cars)
-        self._ref_e = np.zeros(self.n_cars)
-        self._ref_psi = np.zeros(self.n_cars)
         self._prev_e = np.zeros(self.n_cars)
-        self._obs = np.zeros((self.n_cars, self.obs_dim), dtype=np.float32)
-        self._targets = np.zeros((self.n_cars, 2))
         self.violation_sq = np.zeros(self.n_cars)
+        self.interference = np.zeros(self.n_cars)
         self.start_sides = np.ones(self.n_cars)
         self.rng = np.random.default_rng()
         self.n_clipped = 0
+        self.set_t_s(config.t_s)
+
+    def _make_shields(self) -> list:
+        cfg = self.config.cbf
+        if not cfg.enabled:
+            return [None] * self.n_cars
+        from mjrace.control.cbf import CBFShield
+
+        cars = range(self.n_cars) if cfg.cars == "all" else [0]
+        return [
+            CBFShield(self.track, self.car, cfg.shield, control_dt=self.dt, t_s_init=self.config.t_s)
+            if i in cars else None
+            for i in range(self.n_cars)
+        ]
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, poses: np.ndarray | None = None) -> np.ndarray:
@@ -123,16 +231,17 @@ class RaceCore:
         self.world.reset(seed=seed, poses=np.asarray(poses, dtype=float))
         states = self.world.car_states()
         self.race.reset(states)
-        self._ref_s = self.reference.to_frenet(states[:, :2])[0]
-        self._project_reference(states)
         self._prev_e = np.array([r.e for r in self.race.records])
         self.violation_sq[:] = 0.0
+        self.interference[:] = 0.0
         self.n_clipped = 0
-        self.targets.reset()
-        self._targets = self.targets.update(states)
+        for sh in self.shields:
+            if sh is not None:
+                sh.reset()
         self.lidar.scan(self.rng)
-        self._compute_obs(states)
-        return self._obs.copy()
+        if self._metric is not self.observer:
+            self._metric.reset(states)
+        return self.observer.reset(states).copy()
 
     # ------------------------------------------------------------------ step
     @staticmethod
@@ -148,36 +257,51 @@ class RaceCore:
             raise ValueError(f"actions must be finite, got {a.tolist()}")
         return a
 
-    def step(self, actions: Any, violation_sq: np.ndarray | None = None) -> StepResult:
+    def _shield(self, a: np.ndarray) -> None:
+        """Filter the actions of shielded cars in place; record violation and interference."""
+        states = None
+        for i, sh in enumerate(self.shields):
+            if sh is None:
+                continue
+            if states is None:
+                states = self.world.car_states()
+            u, info = sh.filter(states[i], a[i], s_hint=self.race.records[i].s)
+            self.violation_sq[i] = info["violation_left"] ** 2 + info["violation_right"] ** 2
+            self.interference[i] = info["interference"]
+            a[i] = u
+
+    def step(self, actions: Any) -> StepResult:
         """Apply ``actions`` ``(n_cars, 2)``, advance one control step, score every car."""
         a = self.validate_actions(actions, self.n_cars)
         clipped = np.any(np.abs(a) > 1.0, axis=1)
         self.n_clipped += int(clipped.sum())
         a = np.clip(a, -1.0, 1.0)
-        if violation_sq is not None:
-            self.violation_sq[:] = violation_sq
         done_before = np.array([r.done for r in self.race.records])
         # Cars whose race is over coast to a stop.
         a[done_before] = (-1.0, 0.0)
+        self._shield(a)
         self.world.step(a)
         n = self.n_cars
         if self.world.diverged:
             self.race.abort(EndReason.SIM_DIVERGED)
             terms = [dict.fromkeys(TERMS, 0.0) for _ in range(n)]
             return StepResult(
-                self._obs.copy(), np.zeros(n), terms, np.ones(n, dtype=bool),
+                self.observer.obs.copy(), np.zeros(n), terms, np.ones(n, dtype=bool),
                 np.zeros(n, dtype=bool), clipped,
             )
         states = self.world.car_states()
         wall_contact, car_contact = self._contacts()
-        self._project_reference(states)
-        ev = self.race.update(states, self.dt, wall_contact, car_contact, np.abs(self._ref_e))
+        if self._metric is not self.observer:
+            self._metric.project(states)
+        else:
+            self.observer.project(states)
+        ev = self.race.update(states, self.dt, wall_contact, car_contact, np.abs(self._metric.ref_e))
         ranges, hits = self.lidar.scan(self.rng)
         alphas = self.world.slip_angles()
         cfg = self.config.reward
         terms = []
         rewards = np.zeros(n)
-        prev_targets = self._targets
+        prev_targets = self.observer.target_values
         for i, rec in enumerate(self.race.records):
             if done_before[i]:
                 terms.append(dict.fromkeys(TERMS, 0.0))
@@ -211,11 +335,10 @@ class RaceCore:
             terms.append(t)
             rewards[i] = sum(t.values())
         self._prev_e = np.array([r.e for r in self.race.records])
-        self._targets = self.targets.update(states)
-        self._compute_obs(states)
+        obs = self.observer.update(states)
         done = np.array([r.done and r.end_reason != EndReason.TIME_LIMIT for r in self.race.records])
         truncated = np.array([r.end_reason == EndReason.TIME_LIMIT for r in self.race.records])
-        return StepResult(self._obs.copy(), rewards, terms, done, truncated, clipped)
+        return StepResult(obs.copy(), rewards, terms, done, truncated, clipped)
 
     # ------------------------------------------------------------------ pieces
     def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
@@ -236,61 +359,16 @@ class RaceCore:
             cars[c2[both], c1[both]] = True
         return wall, cars
 
-    def _project_reference(self, states: np.ndarray) -> None:
-        """Frenet (s, e) and heading of every car on the reference line (scalar fast path)."""
-        ref = self.reference
-        for i in range(self.n_cars):
-            s_i, e_i = ref.project_near(float(states[i, 0]), float(states[i, 1]), float(self._ref_s[i]))
-            self._ref_s[i] = s_i
-            self._ref_e[i] = e_i
-            self._ref_psi[i] = ref.heading_curvature_at(s_i)[0]
-
-    def _compute_obs(self, states: np.ndarray) -> None:
-        oc = self.config.observation
-        obs = self._obs
-        e2 = _wrap_angle(states[:, 2] - self._ref_psi)
-        inv_range = 1.0 / self.config.lidar.range_m
-        inv_opp = 1.0 / oc.opponent_range_m
-        for i in range(self.n_cars):
-            x, y, yaw, vx, vy, om = states[i].tolist()
-            if self.n_cars > 1:
-                j = self._nearest_opponent(states, i)
-                dx, dy = states[j, 0] - x, states[j, 1] - y
-                c, s = math.cos(yaw), math.sin(yaw)
-                ox = min(1.0, max(-1.0, (c * dx + s * dy) * inv_opp))
-                oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
-            else:
-                ox, oy = 1.0, 0.0
-            e_center = self.race.records[i].e
-            obs[i, :9] = (
-                vx / oc.v_scale_mps,
-                vy / oc.vy_scale_mps,
-                om / oc.omega_scale,
-                self._ref_e[i] / oc.e_scale_m,
-                e2[i] / math.pi,
-                ox,
-                oy,
-                (self._targets[i, 0] - e_center) / oc.e_scale_m,
-                self._targets[i, 1] / oc.v_scale_mps,
-            )
-        obs[:, 9:] = self.lidar.ranges * inv_range
-        np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
-        np.clip(obs, -oc.clip, oc.clip, out=obs)
-
-    def _nearest_opponent(self, states: np.ndarray, i: int) -> int:
-        d = np.sum((states[:, :2] - states[i, :2]) ** 2, axis=1)
-        d[i] = np.inf
-        return int(np.argmin(d))
-
     # ------------------------------------------------------------------ info
     @property
     def observations(self) -> np.ndarray:
-        return self._obs
+        """``(n_cars, obs_dim)`` current observations of the environment's observer."""
+        return self.observer.obs
 
     @property
     def target_values(self) -> np.ndarray:
         """``(n_cars, 2)`` current high-level targets (lane offset e on the centerline, speed)."""
-        return self._targets
+        return self.observer.target_values
 
     def car_info(self, i: int) -> dict[str, Any]:
         """Race figures of car ``i`` for ``info`` dicts."""
@@ -311,9 +389,16 @@ class RaceCore:
             "t_s": self.world.t_s,
         }
 
-    def set_t_s(self, t_s: float) -> None:
-        """Set the tire curriculum parameter (no recompile)."""
-        self.world.set_tire_scale(float(t_s))
+    def set_t_s(self, t_s: float, tire: bool = True, cbf: bool = True) -> None:
+        """Set the curriculum parameter: tire model (eq. 4) and CBF lambdas (eq. 6), no recompile."""
+        t_s = float(t_s)
+        if tire:
+            self.world.set_tire_scale(t_s)
+        if cbf:
+            for sh in self.shields:
+                if sh is not None:
+                    sh.set_t_s(t_s, tire_t_s=self.world.t_s)
+        self.t_s = t_s
 
     def close(self) -> None:
         self.world.close()
