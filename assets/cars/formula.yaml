@@ -11,6 +11,11 @@
 #     D_f = 1.2 * 1200 * 9.81 * 1.4 / 3.0 = 6592 N, D_r = 1.2 * 1200 * 9.81 * 1.6 / 3.0 = 7534 N;
 #   B, C: TUM's magic formula has E = 1, C = 2.5, B = 10 (D sin(C atan(atan(B a)))); eq. 2 has no
 #     E, so C = 1.7, B = 14.7 keep its cornering stiffness (B C = 25) and peak slip (0.09 rad).
+#   v_kin = 10 m/s, v_kin_min = 5 m/s: below ~10 m/s the lateral/yaw modes of this stiff tire
+#     (~100 1/s) are too fast for a 5 ms explicit step; the kinematic blend covers them
+#     (validation: yaw-rate error 7 % at v_kin = 5, 3.7 % at v_kin = 10; docs/vehicle.md).
+#   physics_dt = 5 ms: the tire dynamics alone allow 10 ms, but wall contacts penetrate 9 cm
+#     at 10 ms against 1.3 cm at 5 ms (docs/vehicle.md).
 name: formula
 description: Full-size race car (TUM / Roborace-type parameters), 1200 kg, up to 70 m/s.
 source: "TUMFTM/global_racetrajectory_optimization params/racecar.ini; Heilmeier et al. 2020"
@@ -30,8 +35,8 @@ C_roll: 153.0
 C_d: 0.75
 delta_max: 0.35
 v_max: 70.0
-v_kin: 5.0
-v_kin_min: 2.5
+v_kin: 10.0
+v_kin_min: 5.0
 tau_kin: 0.1
 length: 4.7
 width: 2.0

@@ -33,4 +33,4 @@ wheel_radius: 0.0125
 wheel_width: 0.008
 track_width: 0.043
 cg_height: 0.012
-physics_dt: 0.002
+physics_dt: 0.0025

@@ -48,6 +48,9 @@ class ValidationConfig:
     """Steering action during the throttle and braking manoeuvres."""
     brake_overrun: float = 1.5
     """Braking lasts this multiple of the estimated stopping time, then coasts (reverses)."""
+    brake_stop_fraction: float = 0.3
+    """The braking start speed is capped so that the car stops within this fraction of the
+    duration (eq. 2 brakes with the drivetrain force C_m1, weak for the full-size car)."""
     reference_substeps: int = 20
     """RK4 steps of the reference per control step."""
     max_position_error: float = 0.02
@@ -81,6 +84,7 @@ def maneuver(name: str, p: CarParams, cfg: ValidationConfig) -> tuple[np.ndarray
         acts[:, 1] = cfg.launch_steer
         pose = (0.0, 0.0, 0.0, 0.0)
     elif name == "braking":
+        v0 = min(v0, cfg.brake_stop_fraction * cfg.duration * p.C_m1 / p.m)
         t_stop = v0 * p.m / p.C_m1
         acts[:, 0] = np.where(t < cfg.brake_overrun * t_stop, -1.0, 0.0)
         acts[:, 1] = cfg.launch_steer

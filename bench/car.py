@@ -1,0 +1,125 @@
+"""Benchmark of the car physics: mj_step rate without and with the tire callback.
+
+Prints JSON: for a two-car world on flat ground and (when the tracks package is present) on the
+``oval`` track: mj_step rate with the callback cleared and with it, their ratio (target >= 0.5:
+the tire model costs no more than MuJoCo's own step), microseconds per ``World.step`` (one
+control step), the cost of one force evaluation of both cars in scalar ``math`` (shipped) and
+in numpy (rejected alternative), and ``World.car_states``. Each figure is the best of
+``--repeats`` runs (the machine is shared).
+
+    python bench/car.py [--steps 4000] [--repeats 5] [--car h2h]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import mujoco
+import numpy as np
+
+from mjrace.sim.world import World
+from mjrace.vehicle import callback as cb
+from mjrace.vehicle.dynamics import _body_forces_np
+
+
+class NumpyTireForces:
+    """The same forces as :class:`mjrace.vehicle.callback.TireForces`, vectorised in numpy."""
+
+    def __init__(self, forces: cb.TireForces) -> None:
+        self.f = forces
+        self.qidx = np.array(forces.qpos_adr)[:, None] + np.arange(7)
+        self.didx = np.array(forces.dof_adr)[:, None] + np.arange(6)
+        self.c = forces.coeffs[0]
+
+    def __call__(self) -> None:
+        d = self.f.data
+        q = d.qpos[self.qidx]
+        v = d.qvel[self.didx]
+        qw, qx, qy, qz = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
+        ex = np.stack([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy)], 1)
+        ey = np.stack([2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qw * qx)], 1)
+        vx = (ex * v[:, :3]).sum(1)
+        vy = (ey * v[:, :3]).sum(1)
+        u = np.array(self.f.inputs)
+        fx, fy, mz = _body_forces_np(self.c, vx, vy, v[:, 5], u[:, 0], u[:, 1])
+        out = np.zeros_like(v)
+        out[:, :3] = fx[:, None] * ex + fy[:, None] * ey
+        out[:, 5] = mz
+        d.qfrc_applied[self.didx] = out
+
+
+def _best(fn, n: int, repeats: int) -> float:
+    """Best mean seconds per call of ``fn`` over ``repeats`` runs of ``n`` calls."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best
+
+
+def bench_world(world: World, steps: int, repeats: int) -> dict:
+    m, d = world.model, world.data
+    world.reset()
+    for _ in range(25):  # get moving, contacts settled
+        world.step(np.tile([0.6, 0.1], (world.n_cars, 1)))
+
+    def raw() -> None:
+        mujoco.mj_step(m, d)
+
+    with cb.suspended():
+        t_plain = _best(raw, steps, repeats)
+    t_cb = _best(raw, steps, repeats)
+    acts = np.tile([0.5, 0.05], (world.n_cars, 1))
+    burst = 50  # 1 s of driving from the start pose: no wall contact on the oval
+
+    def control_burst() -> None:
+        world.reset()
+        for _ in range(burst):
+            world.step(acts)
+
+    t_ctrl = _best(control_burst, max(1, steps // (world.n_substeps * burst)), repeats) / burst
+    t_math = _best(world._forces, steps, repeats)
+    t_np = _best(NumpyTireForces(world._forces), steps, repeats)
+    t_states = _best(world.car_states, steps, repeats)
+    return {
+        "ngeom": int(m.ngeom),
+        "physics_dt": world.physics_dt,
+        "n_substeps": world.n_substeps,
+        "mj_step_per_s_without_callback": 1.0 / t_plain,
+        "mj_step_per_s_with_callback": 1.0 / t_cb,
+        "ratio": t_plain / t_cb,
+        "us_per_control_step": t_ctrl * 1e6,
+        "real_time_factor": world.control_dt / t_ctrl,
+        "us_forces_math_all_cars": t_math * 1e6,
+        "us_forces_numpy_all_cars": t_np * 1e6,
+        "us_car_states": t_states * 1e6,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--car", default="h2h")
+    args = ap.parse_args()
+    out: dict = {"car": args.car, "target_ratio": 0.5}
+    with World(None, [args.car, args.car]) as w:
+        out["flat"] = bench_world(w, args.steps, args.repeats)
+    try:
+        from mjrace.tracks.registry import get_track
+
+        track = get_track("oval")
+    except ImportError:
+        track = None
+    if track is not None:
+        with World(track, [args.car, args.car]) as w:
+            out["oval"] = bench_world(w, args.steps, args.repeats)
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
