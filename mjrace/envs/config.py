@@ -58,6 +58,8 @@ class TargetConfig:
         n_lanes: lanes per checkpoint cross-section for the planner.
         objective: planner objective, ``"raceline"`` (ours) or ``"min_time"`` (Thakkar et al.).
         planner_iterations: MCTS iterations per decision (deterministic budget).
+        planner_cars: ``"ego"`` (plan for car 0, the learner; the others follow the racing line's
+            targets) or ``"all"``.
         straight_kappa: |curvature| (1/m) below which a place counts as a straight.
     """
 
@@ -65,6 +67,7 @@ class TargetConfig:
     n_lanes: int = 5
     objective: str = "raceline"
     planner_iterations: int = 200
+    planner_cars: str = "ego"
     straight_kappa: float = 0.02
 
     def __post_init__(self) -> None:
@@ -72,6 +75,8 @@ class TargetConfig:
             raise ConfigError(
                 f"TargetConfig.source must be 'raceline', 'planner' or 'none', got {self.source!r}"
             )
+        if self.planner_cars not in ("ego", "all"):
+            raise ConfigError(f"TargetConfig.planner_cars must be 'ego' or 'all', got {self.planner_cars!r}")
 
 
 def _default_shield():
