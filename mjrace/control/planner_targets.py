@@ -18,16 +18,15 @@ from mjrace.control.planner import HighLevelPlanner, PlannerConfig
 
 
 def build_planner(
-    core, objective: str = "raceline", n_lanes: int = 5, iterations: int = 200, seed: int = 0,
-    config: PlannerConfig | None = None,
+    track, raceline, car, n_checkpoints: int, objective: str = "raceline", n_lanes: int = 5,
+    iterations: int = 200, seed: int = 0, config: PlannerConfig | None = None,
 ) -> HighLevelPlanner:
-    """A planner for the race of ``core`` (a :class:`~mjrace.envs.core.RaceCore`)."""
+    """A planner on ``n_checkpoints`` equally spaced checkpoints of ``track`` (first at s = 0,
+    as the race's), lanes across the width less the car's half width from each wall."""
     from mjrace.raceline.lanes import make_lane_grid
 
-    car = core.car
     grid = make_lane_grid(
-        core.track, core.raceline, n_checkpoints=core.race.n_checkpoints, n_lanes=n_lanes,
-        margin=0.5 * float(car.width),
+        track, raceline, n_checkpoints=n_checkpoints, n_lanes=n_lanes, margin=0.5 * float(car.width)
     )
     cfg = config or PlannerConfig()
     cfg = dataclasses.replace(
@@ -47,17 +46,21 @@ def nearest_other(states: np.ndarray, i: int) -> int | None:
     return int(np.argmin(d))
 
 
-def planner_target(planner: HighLevelPlanner, core, i: int, states: np.ndarray) -> tuple[float, float]:
-    """The planner's ``(e, v)`` target for car ``i`` of ``core`` against its nearest rival."""
-    recs = core.race.records
-    ego = recs[i]
+def planner_target(
+    planner: HighLevelPlanner, i: int, states: np.ndarray, progress, e, time: float
+) -> tuple[float, float]:
+    """The planner's ``(e, v)`` target for car ``i`` against its nearest rival.
+
+    ``progress`` and ``e`` are every car's unwrapped centerline progress and lateral offset.
+    """
     v = float(np.hypot(states[i, 3], states[i, 4]))
     j = nearest_other(states, i)
     if j is None:
-        return planner.target(ego.progress, ego.e, v, time=core.race.time)
-    opp = recs[j]
+        return planner.target(float(progress[i]), float(e[i]), v, time=time)
     vj = float(np.hypot(states[j, 3], states[j, 4]))
-    return planner.target(ego.progress, ego.e, v, opp.progress, opp.e, vj, time=core.race.time)
+    return planner.target(
+        float(progress[i]), float(e[i]), v, float(progress[j]), float(e[j]), vj, time=time
+    )
 
 
 class PlannerTargets:
@@ -75,7 +78,10 @@ class PlannerTargets:
         self.fallback = RacelineTargets(core)
         cars = range(core.n_cars) if config.planner_cars == "all" else [0]
         self.planners = {
-            i: build_planner(core, config.objective, config.n_lanes, config.planner_iterations, seed=i)
+            i: build_planner(
+                core.track, core.raceline, core.car, core.race.n_checkpoints, config.objective,
+                config.n_lanes, config.planner_iterations, seed=i,
+            )
             for i in cars
         }
 
@@ -85,9 +91,12 @@ class PlannerTargets:
 
     def update(self, states: np.ndarray) -> np.ndarray:
         out = self.fallback.update(states)
+        recs = self.core.race.records
+        progress = [r.progress for r in recs]
+        e = [r.e for r in recs]
         for i, planner in self.planners.items():
-            if not self.core.race.records[i].done:
-                out[i] = planner_target(planner, self.core, i, states)
+            if not recs[i].done:
+                out[i] = planner_target(planner, i, states, progress, e, self.core.race.time)
         return out
 
     @property
