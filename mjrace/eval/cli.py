@@ -35,6 +35,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_race)
 
+    t = sub.add_parser(
+        "tournament",
+        help="round-robin races between agents with the paper's metrics (resumable)",
+        description="Every pair of agents races N times per track; results are appended as they "
+        "come to OUT/races.jsonl and summarised in OUT/summary.md. Re-running with the same OUT "
+        "resumes.",
+    )
+    t.add_argument("--agents", type=_agents, default=("mcts-lqr", "lqr", "pure-pursuit"))
+    t.add_argument("--tracks", type=_agents, default=("test-0", "test-1"),
+                   help="comma-separated tracks (default: test-0,test-1)")
+    t.add_argument("--races", type=int, default=20, help="races per pair and track (default 20)")
+    t.add_argument("--laps", type=int, default=3)
+    t.add_argument("--car", default="h2h")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, help="output folder (resumes if it holds races)")
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(func=_tournament)
+
 
 def _race(args: argparse.Namespace) -> int:
     from mjrace.control.agent import agent_names
@@ -79,4 +97,28 @@ def _race(args: argparse.Namespace) -> int:
     if args.json:
         write_json_atomic(args.json, result)
         print(f"results: {args.json}")
+    return 0
+
+
+def _tournament(args: argparse.Namespace) -> int:
+    from mjrace.control.agent import agent_names
+    from mjrace.envs import assets
+    from mjrace.eval.tournament import TournamentConfig, format_summary, run_tournament
+
+    valid = agent_names()
+    unknown = [a for a in args.agents if a not in valid]
+    if unknown:
+        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: {', '.join(valid)}")
+    if len(args.agents) < 2:
+        raise MjraceError("a tournament needs at least two agents")
+    if args.races < 1 or args.laps < 1:
+        raise MjraceError("--races and --laps must be >= 1")
+    assets.car(args.car)
+    for tr in args.tracks:
+        assets.track(tr)
+    cfg = TournamentConfig(agents=args.agents, tracks=args.tracks, races_per_pair=args.races,
+                           laps=args.laps, car=args.car, seed=args.seed)
+    summary = run_tournament(cfg, args.out, progress=not args.no_progress)
+    print(format_summary(summary))
+    print(f"results: {args.out}/races.jsonl, {args.out}/summary.md")
     return 0
