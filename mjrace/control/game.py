@@ -278,11 +278,11 @@ class ObjectiveWeights:
 
 
 def _default_raceline() -> ObjectiveWeights:
-    return ObjectiveWeights(lane=1.0, time=5.0, straight_change=2.0)
+    return ObjectiveWeights(lane=1.0, time=20.0, straight_change=2.0)
 
 
 def _default_min_time() -> ObjectiveWeights:
-    return ObjectiveWeights(lane=0.0, time=5.0, straight_change=2.0)
+    return ObjectiveWeights(lane=0.0, time=20.0, straight_change=2.0)
 
 
 @dataclass
@@ -306,7 +306,7 @@ class GameConfig:
     """Weights of the ``raceline`` objective (ours: lane distance, plus time so it stays fast)."""
     min_time: ObjectiveWeights = field(default_factory=_default_min_time)
     """Weights of the ``min_time`` objective (Thakkar et al.: time relative to the opponent)."""
-    collision_m: float = 0.5
+    collision_m: float = 1.0
     """m of the collision rule: forbidden within ``m * T`` seconds."""
     collision_T: float | None = None
     """T of the collision rule (s); ``None``: the median time of one checkpoint step on the
@@ -439,6 +439,7 @@ class Game:
         self._mid = self.bin_mid.tolist()
         self._tables: dict[tuple[int, int], _Tables] = {}
         self._succ_cache: dict[tuple[int, int, str], list] = {}
+        self._rl_cum: list[float] | None = None
         if cfg.collision_T is None:
             d = np.diff(np.append(self.checkpoint_s, self.track_length + self.checkpoint_s[0]))
             v = np.maximum(self.raceline_speed, cfg.extrapolation_speed_min)
@@ -524,6 +525,26 @@ class Game:
         """Unwrapped arc length of (unwrapped) checkpoint ``k``."""
         lap, kk = divmod(int(k), self.K)
         return lap * self.track_length + float(self.checkpoint_s[kk])
+
+    def raceline_time(self, k_from: int, k_to: int) -> float:
+        """Time from checkpoint ``k_from`` to ``k_to`` at racing-line speed (negative backwards).
+
+        Used to extrapolate a player's time to the horizon checkpoint: it depends on where the
+        player is, not on its speed bin, so it adds no noise to the returns.
+        """
+        if self._rl_cum is None:
+            v = np.maximum(self.raceline_speed, self.config.extrapolation_speed_min)
+            nxt = np.roll(v, -1)
+            step = self.segment_length / (0.5 * (v + nxt))
+            self._rl_cum = np.concatenate([[0.0], np.cumsum(step)]).tolist()
+        K = self.K
+        lap_t = self._rl_cum[K]
+
+        def cum(k: int) -> float:
+            lap, kk = divmod(int(k), K)
+            return lap * lap_t + self._rl_cum[kk]
+
+        return cum(k_to) - cum(k_from)
 
     def speed_bin(self, v: float) -> int:
         """The speed bin containing speed ``v`` (clipped to the bins)."""
@@ -896,9 +917,7 @@ class Match:
         h = P[_HIST]
         if 0 <= i < len(h):
             return h[i][1]
-        g = self.game
-        v = max(g._mid[P[_B]], g.config.extrapolation_speed_min)
-        return P[_T] + (g.S(self.k_h) - g.S(P[_K])) / v
+        return P[_T] + self.game.raceline_time(P[_K], self.k_h)
 
     def returns(self, state: tuple) -> tuple[float, float]:
         """``(-cost_ego, -cost_opponent)`` of a finished game (see :class:`ObjectiveWeights`)."""
@@ -927,11 +946,11 @@ class Match:
     def rollout(self, state: tuple, random: Callable[[], float], epsilon: float) -> tuple:
         """Play the default policy to the end of the game and return the final state.
 
-        The default policy takes the first (best-ranked) legal move, or with probability
-        ``epsilon`` a uniformly drawn legal one (never for a ``greedy`` opponent, which is
-        deterministic). ``random`` draws U(0, 1).
+        The default policy takes the first (best-ranked) legal move, or for the ego with
+        probability ``epsilon`` a uniformly drawn legal one; the opponent's rollout moves are
+        deterministic (its choices are explored in the tree), which keeps the noise it adds to
+        the ego's returns low. ``random`` draws U(0, 1).
         """
-        greedy_opp = self.model == "greedy"
         while True:
             p = self.mover(state)
             if p < 0:
@@ -941,7 +960,7 @@ class Match:
                 state = self.stuck(state, p)
                 continue
             m = moves[0]
-            if epsilon > 0.0 and len(moves) > 1 and not (greedy_opp and p == 1):
+            if epsilon > 0.0 and p == 0 and len(moves) > 1:
                 u = random()
                 if u < epsilon:
                     m = moves[int(u / epsilon * len(moves)) % len(moves)]

@@ -82,7 +82,19 @@ class SearchResult:
 
 
 class _Node:
-    __slots__ = ("state", "mover", "moves", "next", "children", "n", "w0", "w1", "parent")
+    __slots__ = (
+        "state",
+        "mover",
+        "moves",
+        "next",
+        "children",
+        "n",
+        "w0",
+        "w1",
+        "parent",
+        "best",
+        "best_final",
+    )
 
     def __init__(self, state: tuple, mover: int, moves: list, parent: _Node | None) -> None:
         self.state = state
@@ -94,6 +106,8 @@ class _Node:
         self.w0 = 0.0
         self.w1 = 0.0
         self.parent = parent
+        self.best = -math.inf
+        self.best_final: tuple | None = None
 
 
 def _settle(match: Match, state: tuple) -> tuple[tuple, int, list]:
@@ -109,6 +123,15 @@ def _settle(match: Match, state: tuple) -> tuple[tuple, int, list]:
             state = match.apply(state, p, moves[0])
         else:
             return state, p, moves
+
+
+def _principal_leaf(node: _Node) -> tuple[float, _Node]:
+    """(ego value, leaf) of the principal variation below ``node`` (see :func:`search`)."""
+    if not node.children:
+        return node.best, node
+    if node.mover == 0:
+        return max((_principal_leaf(ch) for ch in node.children), key=lambda vl: vl[0])
+    return _principal_leaf(max(node.children, key=lambda ch: (ch.n, ch.w1 / ch.n)))
 
 
 def search(match: Match, config: MCTSConfig | None = None) -> SearchResult:
@@ -182,26 +205,25 @@ def search(match: Match, config: MCTSConfig | None = None) -> SearchResult:
             lo[1] = r1
         if r1 > hi[1]:
             hi[1] = r1
-        if r0 > best_r:
-            best_r = r0
-            best_final = final
         # Backpropagation.
         while node is not None:
             node.n += 1
             node.w0 += r0
             node.w1 += r1
+            if r0 > node.best:
+                node.best = r0
+                node.best_final = final
             node = node.parent
 
-    if match.model == "optimal" and best_final is not None:
-        node = root
-        while node.children:
-            node = max(
-                node.children,
-                key=lambda ch: (ch.n, ch.w0 / ch.n if node.mover == 0 else ch.w1 / ch.n),
-            )
+    # The plan: the principal variation, where the ego takes the child with the best game seen
+    # along the opponent's predicted replies (its most visited children), then the best game
+    # seen through the leaf reached. A greedy seed line replaces it when better for the ego.
+    node = _principal_leaf(root)[1]
+    final = node.best_final
+    if final is None:
         final = match.rollout(node.state, rnd, 0.0) if node.mover >= 0 else node.state
-    else:
-        final = best_final if best_final is not None else match.rollout(root.state, rnd, 0.0)
+    if best_final is not None and best_r > match.returns(final)[0]:
+        final = best_final
     value = match.returns(final)[0]
     elapsed = _time.perf_counter() - t_start
     return SearchResult(
