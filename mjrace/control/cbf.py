@@ -1,0 +1,591 @@
+"""Second-order control barrier function (CBF) shield on the track walls (paper eq. 5).
+
+The shield takes the command ``u_ref = [throttle d, steering]`` (normalised, in ``[-1, 1]``) of
+any agent and returns the closest command ``u`` that keeps the car off the left and right walls,
+by solving a tiny QP with OSQP every control step.
+
+Barriers (``e`` positive to the LEFT, see :mod:`mjrace.tracks.track`)::
+
+    h_left  = w_left(s)  - margin - e_c,left         (distance of the left-most corner to the left wall)
+    h_right = w_right(s) - margin + e_c,right        (distance of the right-most corner to the right wall)
+
+where ``e_c = e + a sin(mu) + b cos(mu)`` is the lateral offset of a chassis corner at body
+position ``(a, b)`` and ``mu = yaw - theta_ref`` is the heading error to the centerline. The
+condition enforced (DESIGN.md's reading of eq. 5, lambdas as time constants) is::
+
+    psi = lambda1 lambda2 h'' + (lambda1 + lambda2) h' + h >= 0,   C = max(0, -psi)
+
+``h''`` depends on the command through the body accelerations ``(vx', vy', omega')`` of the
+dynamic bicycle (eq. 2), nonlinearly in steering. The shield linearises ``psi`` in ``u`` around
+the linearisation point (finite differences of the vehicle model's accelerations) and solves::
+
+    min_{u, sl, sr}  K_viol (sl^2 + sr^2) + w_d (d - d_ref)^2 + w_s (s - s_ref)^2
+    s.t.             psi_lin,left(u)  + sl >= 0,   psi_lin,right(u) + sr >= 0,
+                     -1 <= d, s <= 1,   sl, sr >= 0
+
+which is exactly ``min K_viol (C_l^2 + C_r^2) + |u - u_ref|^2`` for the linearised ``psi``. The
+QP is set up once with a fixed sparsity pattern and only its vectors and matrix values are
+updated and warm-started afterwards.
+
+Two additions make the continuous-time condition work on the sampled, saturating car (both are
+documented in ``docs/control.md`` with measurements):
+
+* **Sampled-data condition.** The command is held for a control period ``T``. At speed the yaw
+  rate, which a second-order barrier cannot see being built up (steering reaches ``e`` through
+  ``omega`` with relative degree three), grows so much within one hold that the car can reach
+  the wall between two checks. The shield therefore enforces ``psi >= 0`` both now and at the
+  state predicted at the end of the hold (one explicit Euler step of eq. 2 with ``u`` held),
+  with the same slack per wall.
+* **Linearisation point.** At full lock the tire is saturated and the local derivative of
+  ``psi`` with respect to steering is near zero or of the wrong sign, so linearising at
+  ``u_ref`` returns ``u_ref``. The shield scans a coarse steering grid (throttle in closed form,
+  ``psi`` being nearly affine in it), starts from the best grid point and re-linearises at each
+  new solution (``sqp_iterations``), keeping the best iterate under the true (nonlinear)
+  objective.
+
+The lambdas decay with the curriculum time scale ``t_s`` as ``lambda_i = lambda_i0 (1 - t_s)``
+(eq. 6): at ``t_s = 1`` the condition becomes ``h >= 0``, which does not depend on ``u``, and the
+shield passes every command through.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from mjrace.control.agent import AgentContext, AgentObservation, clip_action
+from mjrace.control.reference import FrenetTable, wrap_angle
+from mjrace.errors import ConfigError
+
+# OSQP statuses whose x is usable: solved, solved inaccurate, max iterations reached.
+_USABLE_STATUS = (1, 2, 7)
+
+AccelFn = Callable[[np.ndarray, np.ndarray, Any, float], Any]
+
+
+@dataclass(frozen=True)
+class CBFConfig:
+    """Parameters of the CBF shield.
+
+    Attributes:
+        lambda1_0: first time constant of the second-order barrier at ``t_s = 0``, seconds. Larger
+            values make the shield act earlier (further from the wall).
+        lambda2_0: second time constant at ``t_s = 0``, seconds.
+        K_viol: weight of the squared constraint violation (slack) in the QP; "very high" so that
+            the constraint is met whenever the actuator box allows it.
+        margin: extra clearance between the chassis footprint and the wall, metres.
+        weight_throttle: weight of ``(d - d_ref)^2`` in the interference norm.
+        weight_steering: weight of ``(s - s_ref)^2`` (normalised steering) in the norm.
+        footprint: ``"corners"`` uses the chassis corners (heading dependent, exact for a box);
+            ``"half_width"`` uses the car's half width only (ignores the heading).
+        scan_points: steering values (evenly spaced over ``[-1, 1]``) scanned to pick the
+            linearisation point when ``u_ref`` is unsafe.
+        hold_time: time the command is held (the control period), seconds; the condition is
+            also enforced at the state predicted after it. ``None`` uses the shield's
+            ``control_dt``; 0 disables the prediction (pure continuous-time condition).
+        sqp_iterations: maximum linearise-and-solve rounds per call (1 = linearise at ``u_ref``).
+        sqp_tol: stop re-linearising when the command moved less than this (normalised units).
+        fd_step: finite-difference step of the linearisation, in normalised command units.
+        activation_tol: ``u_ref`` passes untouched when ``psi(u_ref) >= -activation_tol`` for both
+            walls (no QP is solved), metres.
+        eps_abs: OSQP absolute tolerance.
+        eps_rel: OSQP relative tolerance.
+        max_iter: OSQP iteration limit per solve.
+        polishing: OSQP solution polishing (more exact active set, slower).
+    """
+
+    lambda1_0: float = 0.25
+    lambda2_0: float = 0.25
+    K_viol: float = 1.0e5
+    margin: float = 0.15
+    weight_throttle: float = 1.0
+    weight_steering: float = 1.0
+    footprint: str = "corners"
+    scan_points: int = 7
+    hold_time: float | None = None
+    sqp_iterations: int = 2
+    sqp_tol: float = 1e-3
+    fd_step: float = 1e-3
+    activation_tol: float = 0.0
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 200
+    polishing: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("lambda1_0", "lambda2_0", "margin"):
+            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
+                raise ConfigError(
+                    f"CBFConfig.{name} must be finite and >= 0, got {getattr(self, name)}"
+                )
+        for name in ("K_viol", "weight_throttle", "weight_steering", "fd_step", "eps_abs"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"CBFConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.footprint not in ("corners", "half_width"):
+            raise ConfigError(
+                f"CBFConfig.footprint must be 'corners' or 'half_width', got {self.footprint!r}"
+            )
+        if self.scan_points < 2:
+            raise ConfigError(f"CBFConfig.scan_points must be >= 2, got {self.scan_points}")
+        if self.sqp_iterations < 1:
+            raise ConfigError(f"CBFConfig.sqp_iterations must be >= 1, got {self.sqp_iterations}")
+
+
+@dataclass
+class _Local:
+    """The car in the Frenet frame of the centerline, frozen geometry for one filter call."""
+
+    e: float
+    mu: float
+    vx: float
+    vy: float
+    om: float
+    kappa: float
+    w_left: float  # usable (margin already subtracted)
+    w_right: float
+    corners: tuple  # body (a, b) of the barrier corners L1, L2, R1, R2
+
+
+ScalarAcc = Callable[[float, float, float, float, float], tuple[float, float, float]]
+
+
+@dataclass
+class CBFShield:
+    """Wall-constraint CBF shield for one car on one track.
+
+    Args:
+        track: the :class:`~mjrace.tracks.Track` (walls at ``e = w_left`` and ``e = -w_right``).
+        car_params: the car's parameters (``delta_max``, ``width``, ``length`` and the eq. 2
+            coefficients used by the acceleration model).
+        config: shield parameters.
+        accelerations: the body-acceleration model ``f(state, [d, delta_rad], params, t_s) ->
+            (vx', vy', omega')``; ``None`` uses eq. 2 of :mod:`mjrace.vehicle.dynamics` through
+            its scalar fast path (the very forces the MuJoCo car is driven by).
+        control_dt: control period, seconds (the hold time unless ``config.hold_time`` is set).
+        t_s_init: initial curriculum time scale (see :meth:`set_t_s`).
+        tire_t_s_init: initial tire time scale (``None``: same as ``t_s_init``).
+    """
+
+    track: Any
+    car_params: Any
+    config: CBFConfig = field(default_factory=CBFConfig)
+    accelerations: AccelFn | None = None
+    control_dt: float = 0.02
+    t_s_init: float = 0.0
+    tire_t_s_init: float | None = None
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        self.hold = float(self.control_dt if cfg.hold_time is None else cfg.hold_time)
+        if not (math.isfinite(self.hold) and self.hold >= 0):
+            raise ConfigError(f"CBF hold time must be finite and >= 0, got {self.hold}")
+        self._delta_max = float(self.car_params.delta_max)
+        half_l = 0.5 * float(self.car_params.length)
+        half_w = 0.5 * float(self.car_params.width)
+        if cfg.footprint == "corners":
+            self._corners = (
+                (half_l, half_w),
+                (half_l, -half_w),
+                (-half_l, half_w),
+                (-half_l, -half_w),
+            )
+        else:
+            self._corners = ((0.0, half_w), (0.0, -half_w))
+        self._s_hint: float | None = None
+        self._table = FrenetTable(self.track)
+        self._scan_grid = tuple(float(v) for v in np.linspace(-1.0, 1.0, cfg.scan_points))
+        self.set_t_s(self.t_s_init, self.tire_t_s_init)
+        self._setup_qp()
+        self.last_info: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ configuration
+    def set_t_s(self, t_s: float, tire_t_s: float | None = None) -> None:
+        """Set the curriculum time scale: ``lambda_i = lambda_i0 (1 - t_s)`` (eq. 6).
+
+        ``tire_t_s`` is the time scale of the tire model (eq. 4) the shield predicts with; it
+        follows ``t_s`` unless given (give it when the world's tires are set independently).
+        """
+        t = float(min(max(t_s, 0.0), 1.0))
+        self.t_s = t
+        self.tire_t_s = t if tire_t_s is None else float(min(max(tire_t_s, 0.0), 1.0))
+        self.lambda1 = self.config.lambda1_0 * (1.0 - t)
+        self.lambda2 = self.config.lambda2_0 * (1.0 - t)
+        self._acc = self._make_acc()
+
+    def reset(self) -> None:
+        """Forget the projection hint and the warm start (new episode)."""
+        self._s_hint = None
+        self._setup_qp()
+
+    def _make_acc(self) -> ScalarAcc:
+        """Scalar ``(vx, vy, omega, d, delta) -> (vx', vy', omega')`` for the current tire t_s."""
+        params, t_s = self.car_params, self.tire_t_s
+        if self.accelerations is None:
+            from mjrace.vehicle.dynamics import body_forces, model_coeffs
+
+            c = model_coeffs(params, t_s)
+            m, iz = c[0], c[1]
+
+            def acc(vx: float, vy: float, w: float, d: float, delta: float):
+                fx, fy, mz = body_forces(c, vx, vy, w, d, delta)
+                return fx / m + vy * w, fy / m - vx * w, mz / iz
+
+            return acc
+        fn = self.accelerations
+
+        def acc_user(vx: float, vy: float, w: float, d: float, delta: float):
+            a = np.asarray(
+                fn(np.array([0.0, 0.0, 0.0, vx, vy, w]), np.array([d, delta]), params, t_s),
+                dtype=float,
+            ).reshape(-1)
+            return float(a[0]), float(a[1]), float(a[2])
+
+        return acc_user
+
+    # ------------------------------------------------------------------ QP
+    def _setup_qp(self) -> None:
+        cfg = self.config
+        # Variables z = (d, s, sl, sr); OSQP minimises 1/2 z'Pz + q'z.
+        self._P = sp.csc_matrix(
+            np.diag(
+                [2 * cfg.weight_throttle, 2 * cfg.weight_steering, 2 * cfg.K_viol, 2 * cfg.K_viol]
+            )
+        )
+        # Rows 0-7: psi_lin + slack >= 0 for (now, end of hold) x (left corner 1, left corner 2,
+        # right corner 1, right corner 2), ordered now L1 L2 R1 R2, end L1 L2 R1 R2; row 8 the
+        # throttle box, 9 the steering box, 10 sl >= 0, 11 sr >= 0. CSC pattern, column major:
+        # d: rows 0-8; s: rows 0-7 and 9; sl: rows 0, 1, 4, 5, 10; sr: rows 2, 3, 6, 7, 11.
+        indices = np.array(
+            [*range(9), *range(8), 9, 0, 1, 4, 5, 10, 2, 3, 6, 7, 11], dtype=np.int64
+        )
+        indptr = np.array([0, 9, 18, 23, 28], dtype=np.int64)
+        self._Ax = np.ones(28)
+        A = sp.csc_matrix((self._Ax.copy(), indices, indptr), shape=(12, 4))
+        self._l = np.array([-np.inf] * 8 + [-1.0, -1.0, 0.0, 0.0])
+        self._u = np.array([np.inf] * 8 + [1.0, 1.0, np.inf, np.inf])
+        self._qp = osqp.OSQP()
+        self._qp.setup(
+            P=self._P,
+            q=np.zeros(4),
+            A=A,
+            l=self._l.copy(),
+            u=self._u.copy(),
+            verbose=False,
+            warm_starting=True,
+            polishing=cfg.polishing,
+            eps_abs=cfg.eps_abs,
+            eps_rel=cfg.eps_rel,
+            max_iter=cfg.max_iter,
+        )
+
+    # ------------------------------------------------------------------ barrier
+    def _local(self, state: np.ndarray, s_hint: float | None) -> tuple[_Local, float]:
+        x, y, phi, vx, vy, om = (float(v) for v in state[:6])
+        hint = s_hint if s_hint is not None else self._s_hint
+        fp = self._table.project(x, y, hint)
+        self._s_hint = fp.s
+        m = self.config.margin
+        mu = wrap_angle(phi - fp.heading)
+        # The two corners farthest left and the two farthest right at the current heading
+        # error: each gets its own barrier (at mu ~ 0 the front and rear corners tie, and only
+        # their pair tells which way a yaw moment moves the footprint).
+        sm, cm = math.sin(mu), math.cos(mu)
+        order = sorted(self._corners, key=lambda c: c[0] * sm + c[1] * cm)
+        loc = _Local(
+            e=fp.e,
+            mu=mu,
+            vx=vx,
+            vy=vy,
+            om=om,
+            kappa=fp.kappa,
+            w_left=fp.w_left - m,
+            w_right=fp.w_right - m,
+            corners=(order[-1], order[-2], order[0], order[1]),
+        )
+        return loc, fp.s
+
+    def _psi(self, g: _Local, e: float, mu: float, vx: float, vy: float, om: float, acc):
+        """``psi`` of the four barrier corners (L1, L2, R1, R2), ``(h_left, h_right)`` (the
+        smaller corner value per side), ``e_dot`` and ``mu_dot`` at a Frenet state."""
+        ax, ay, aw = acc
+        kappa = g.kappa
+        sm, cm = math.sin(mu), math.cos(mu)
+        v_t = vx * cm - vy * sm  # speed along the centerline tangent
+        v_n = vx * sm + vy * cm  # = e_dot
+        one_m = max(1.0 - kappa * e, 1e-3)
+        mu_dot = om - kappa * v_t / one_m
+        # s'' = (cm vx' - sm vy') / one_m + rest (curvature taken constant locally); mu'' below.
+        rest = -mu_dot * v_n / one_m + kappa * v_t * v_n / one_m**2
+        mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
+        base = ax * sm + ay * cm + mu_dot * v_t  # e'' of the reference point
+        l12 = self.lambda1 * self.lambda2
+        lsum = self.lambda1 + self.lambda2
+        md2 = mu_dot * mu_dot
+        out = [0.0, 0.0, 0.0, 0.0]
+        hl = hr = math.inf
+        for k, (a, b) in enumerate(g.corners):
+            # Corner lateral offset e_c = e + p(mu): p = a sin mu + b cos mu, p' = dp/dmu.
+            p = a * sm + b * cm
+            dp = a * cm - b * sm
+            ec_d = v_n + dp * mu_dot
+            ec_dd = base + dp * mu_dd - p * md2
+            if k < 2:  # left wall: h = w_left - e_c
+                h = g.w_left - (e + p)
+                out[k] = -l12 * ec_dd - lsum * ec_d + h
+                hl = min(hl, h)
+            else:  # right wall: h = w_right + e_c
+                h = g.w_right + (e + p)
+                out[k] = l12 * ec_dd + lsum * ec_d + h
+                hr = min(hr, h)
+        return out, hl, hr, v_n, mu_dot
+
+    def _evaluate(self, g: _Local, d: float, s: float) -> list[float]:
+        """The 8 ``psi`` rows (now L1 L2 R1 R2, end of hold L1 L2 R1 R2) for command ``(d, s)``.
+
+        Without a hold time the end-of-hold values repeat the current ones.
+        """
+        delta = s * self._delta_max
+        acc0 = self._acc(g.vx, g.vy, g.om, d, delta)
+        now, _, _, e_dot, mu_dot = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, acc0)
+        H = self.hold
+        if H <= 0.0:
+            return now + now
+        vx1 = g.vx + H * acc0[0]
+        vy1 = g.vy + H * acc0[1]
+        om1 = g.om + H * acc0[2]
+        acc1 = self._acc(vx1, vy1, om1, d, delta)
+        end, *_ = self._psi(g, g.e + H * e_dot, g.mu + H * mu_dot, vx1, vy1, om1, acc1)
+        return now + end
+
+    def evaluate(self, state: np.ndarray, u: np.ndarray, s_hint: float | None = None) -> dict:
+        """Barrier values and ``psi`` (now and at the end of the hold) of a command at a state."""
+        g, s = self._local(np.asarray(state, dtype=float), s_hint)
+        u = clip_action(u)
+        psi = self._evaluate(g, float(u[0]), float(u[1]))
+        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
+        return {
+            "s": s,
+            "e": g.e,
+            "h_left": h_l,
+            "h_right": h_r,
+            "psi_left": min(psi[0], psi[1]),
+            "psi_right": min(psi[2], psi[3]),
+            "psi_left_end": min(psi[4], psi[5]) if self.hold > 0 else math.nan,
+            "psi_right_end": min(psi[6], psi[7]) if self.hold > 0 else math.nan,
+        }
+
+    def _merit(self, du0: float, du1: float, psi) -> float:
+        """The QP objective with the true (nonlinear) ``psi``: used to keep the best iterate."""
+        cfg = self.config
+        cl = min(psi[0], psi[1], psi[4], psi[5], 0.0)
+        cr = min(psi[2], psi[3], psi[6], psi[7], 0.0)
+        return (
+            cfg.K_viol * (cl * cl + cr * cr)
+            + cfg.weight_throttle * du0 * du0
+            + cfg.weight_steering * du1 * du1
+        )
+
+    # ------------------------------------------------------------------ filter
+    def filter(
+        self, state: np.ndarray, u_ref: np.ndarray, s_hint: float | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """The safe command closest to ``u_ref`` and a report of what the shield did.
+
+        Args:
+            state: ``(x, y, yaw, vx, vy, omega)`` with body-frame velocities.
+            u_ref: the agent's command ``[d, steering]`` in ``[-1, 1]`` (clipped first).
+            s_hint: centerline arc length near the car (speeds up and disambiguates the
+                projection); the shield otherwise keeps its own hint from the last call.
+
+        Returns:
+            ``(u, info)``. ``info`` holds ``violation_left``/``violation_right`` (``C`` of eq. 5
+            for ``u_ref`` at the current state, worst corner: what the reward penalises),
+            ``residual_left``/``residual_right`` (the same for the returned ``u``, the worse of
+            now and end of hold), ``interference`` (``|u - u_ref|``, Euclidean in normalised
+            units), ``h_left``/``h_right`` (m, closest corner), ``psi_left``/``psi_right`` (for
+            ``u_ref``), ``active`` (the command was changed), ``qp_solves``, ``solve_time_us``
+            (OSQP's own solve time summed over the rounds) and ``solver_failed``.
+        """
+        state = np.asarray(state, dtype=float)
+        u_ref = clip_action(u_ref)
+        d_ref, s_ref = float(u_ref[0]), float(u_ref[1])
+        g, _ = self._local(state, s_hint)
+        info: dict[str, Any] = {"active": False, "qp_solves": 0, "solve_time_us": 0.0}
+        info["solver_failed"] = False
+        psi_ref = self._evaluate(g, d_ref, s_ref)
+        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
+        info["h_left"], info["h_right"] = h_l, h_r
+        if self.lambda1 * self.lambda2 == 0.0 or min(psi_ref) >= -self.config.activation_tol:
+            # Safe, or (lambdas 0) psi = h does not depend on u: nothing to filter.
+            return self._finish(u_ref, u_ref, psi_ref, psi_ref, info)
+
+        cfg = self.config
+        u_lin, psi_lin, merit_lin = self._scan(g, d_ref, s_ref, psi_ref)
+        u_out, psi_out, merit_out = u_lin, psi_lin, merit_lin
+        q = np.array([-2 * cfg.weight_throttle * d_ref, -2 * cfg.weight_steering * s_ref, 0, 0])
+        for _ in range(cfg.sqp_iterations):
+            G = self._gradient(g, u_lin, psi_lin)  # (8, 2) d psi / d u
+            lo = self._l.copy()
+            lo[:8] = G @ u_lin - np.asarray(psi_lin)
+            Ax = self._Ax
+            Ax[0:8] = G[:, 0]
+            Ax[9:17] = G[:, 1]
+            self._qp.update(q=q, l=lo, Ax=Ax)
+            res = self._qp.solve()
+            info["qp_solves"] += 1
+            info["solve_time_us"] += float(res.info.solve_time) * 1e6
+            z = res.x
+            if (
+                z is None
+                or not np.all(np.isfinite(z[:2]))
+                or res.info.status_val not in _USABLE_STATUS
+            ):
+                info["solver_failed"] = True
+                self._setup_qp()  # drop a corrupted warm start
+                break
+            u_new = np.clip(z[:2], -1.0, 1.0)
+            psi_new = self._evaluate(g, float(u_new[0]), float(u_new[1]))
+            merit_new = self._merit(u_new[0] - d_ref, u_new[1] - s_ref, psi_new)
+            if merit_new < merit_out:
+                u_out, psi_out, merit_out = u_new, psi_new, merit_new
+            if np.max(np.abs(u_new - u_lin)) < cfg.sqp_tol:
+                break
+            u_lin, psi_lin = u_new, psi_new
+        info["active"] = bool(np.any(u_out != u_ref))
+        return self._finish(u_out, u_ref, psi_ref, psi_out, info)
+
+    def _gradient(self, g: _Local, u: np.ndarray, psi_u) -> np.ndarray:
+        """``d psi / d(d, s)`` by one-sided finite differences inside the box, ``(8, 2)``."""
+        h = self.config.fd_step
+        d, s = float(u[0]), float(u[1])
+        hd = h if d + h <= 1.0 else -h
+        hs = h if s + h <= 1.0 else -h
+        p0 = np.asarray(psi_u)
+        G = np.empty((8, 2))
+        G[:, 0] = (np.asarray(self._evaluate(g, d + hd, s)) - p0) / hd
+        G[:, 1] = (np.asarray(self._evaluate(g, d, s + hs)) - p0) / hs
+        return G
+
+    def _scan(
+        self, g: _Local, d_ref: float, s_ref: float, psi_ref
+    ) -> tuple[np.ndarray, Any, float]:
+        """Best command on a steering grid, each with its best throttle: the SQP's start.
+
+        ``psi`` is nearly affine in throttle at fixed steering (the drive force is linear in
+        ``d``), so for each steering value of the grid the throttle is chosen among ``d_ref``,
+        the box ends and the roots of each row's affine ``psi(d)``, with the throttle slope at
+        ``u_ref``. The best grid point under the true objective is returned with its ``psi`` and
+        objective value.
+        """
+        cfg = self.config
+        K, wd, ws = cfg.K_viol, cfg.weight_throttle, cfg.weight_steering
+        h = cfg.fd_step if d_ref + cfg.fd_step <= 1.0 else -cfg.fd_step
+        p_d = self._evaluate(g, d_ref + h, s_ref)
+        gd = [(p_d[i] - psi_ref[i]) / h for i in range(8)]
+        left, right = (0, 1, 4, 5), (2, 3, 6, 7)
+        best_m, best_u = math.inf, (d_ref, s_ref)
+        for s_k in (*self._scan_grid, s_ref):
+            pk = psi_ref if s_k == s_ref else self._evaluate(g, d_ref, s_k)
+            cands = [d_ref, -1.0, 1.0]
+            for i in range(8):
+                if pk[i] < 0.0 and abs(gd[i]) > 1e-12:
+                    cands.append(min(max(d_ref - pk[i] / gd[i], -1.0), 1.0))
+            m_s = ws * (s_k - s_ref) ** 2
+            for d in cands:
+                dd = d - d_ref
+                cl = min(0.0, *(pk[i] + gd[i] * dd for i in left))
+                cr = min(0.0, *(pk[i] + gd[i] * dd for i in right))
+                m = K * (cl * cl + cr * cr) + wd * dd * dd + m_s
+                if m < best_m:
+                    best_m, best_u = m, (d, s_k)
+        psi_best = self._evaluate(g, best_u[0], best_u[1])
+        merit = self._merit(best_u[0] - d_ref, best_u[1] - s_ref, psi_best)
+        return np.array(best_u), psi_best, merit
+
+    def _finish(self, u, u_ref, psi_ref, psi_out, info) -> tuple[np.ndarray, dict[str, Any]]:
+        info["psi_left"] = float(min(psi_ref[0], psi_ref[1]))
+        info["psi_right"] = float(min(psi_ref[2], psi_ref[3]))
+        info["violation_left"] = max(0.0, -info["psi_left"])
+        info["violation_right"] = max(0.0, -info["psi_right"])
+        info["residual_left"] = float(
+            max(0.0, -min(psi_out[0], psi_out[1], psi_out[4], psi_out[5]))
+        )
+        info["residual_right"] = float(
+            max(0.0, -min(psi_out[2], psi_out[3], psi_out[6], psi_out[7]))
+        )
+        info["interference"] = float(np.linalg.norm(np.asarray(u) - np.asarray(u_ref)))
+        self.last_info = info
+        return np.asarray(u, dtype=float).copy(), info
+
+
+class ShieldedAgent:
+    """Any agent with its commands passed through a :class:`CBFShield`.
+
+    Args:
+        agent: the wrapped agent.
+        shield: a ready shield, or a :class:`CBFConfig` (or ``None`` for defaults) from which a
+            shield is built at :meth:`reset` for the context's track and car.
+    """
+
+    def __init__(self, agent, shield: CBFShield | CBFConfig | None = None):
+        self.agent = agent
+        self.name = f"{getattr(agent, 'name', type(agent).__name__)}+cbf"
+        if isinstance(shield, CBFShield):
+            self.shield: CBFShield | None = shield
+            self._config = shield.config
+        else:
+            self.shield = None
+            self._config = shield or CBFConfig()
+        self._t_s = shield.t_s if isinstance(shield, CBFShield) else 0.0
+        self._tire_t_s: float | None = shield.tire_t_s if isinstance(shield, CBFShield) else None
+        self.last_info: dict[str, Any] = {}
+        self.last_u_ref: np.ndarray | None = None
+
+    def set_t_s(self, t_s: float, tire_t_s: float | None = None) -> None:
+        """Curriculum time scale for the shield (lambda decay and tire model)."""
+        self._t_s = float(t_s)
+        self._tire_t_s = tire_t_s
+        if self.shield is not None:
+            self.shield.set_t_s(t_s, tire_t_s)
+
+    def reset(self, context: AgentContext, seed: int | None = None) -> None:
+        self.agent.reset(context, seed)
+        if (
+            self.shield is None
+            or self.shield.track is not context.track
+            or self.shield.car_params is not context.car
+        ):
+            acc = self.shield.accelerations if self.shield is not None else None
+            self.shield = CBFShield(
+                context.track,
+                context.car,
+                self._config,
+                accelerations=acc,
+                control_dt=float(context.control_dt),
+            )
+        else:
+            self.shield.reset()
+        self.shield.set_t_s(self._t_s, self._tire_t_s)
+
+    def act(self, observation: AgentObservation) -> np.ndarray:
+        if self.shield is None:
+            raise ConfigError("ShieldedAgent.act called before reset")
+        u_ref = clip_action(self.agent.act(observation))
+        self.last_u_ref = u_ref
+        u, info = self.shield.filter(observation.ego, u_ref)
+        self.last_info = info
+        return u
+
+
+def timed_filter(shield: CBFShield, state, u_ref) -> tuple[np.ndarray, dict[str, Any], float]:
+    """``shield.filter`` plus its wall time in microseconds (for the benchmark)."""
+    t0 = time.perf_counter()
+    u, info = shield.filter(state, u_ref)
+    return u, info, (time.perf_counter() - t0) * 1e6
