@@ -1,0 +1,350 @@
+"""Method configurations of the training stack: one YAML file per method, validated.
+
+A method file (``mjrace/train/configs/<method>.yaml``, RL Zoo style) has the sections of
+:class:`MethodConfig`; every key is required and typed, so a typo or a wrong type fails at load
+time with the file and the key in the message (:class:`~mjrace.errors.ConfigError`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mjrace.errors import ConfigError, UnknownNameError
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """The t_s schedule (DESIGN.md "Tire curriculum"): t_s = clip((t - t_start)/(t_end - t_start), 0, 1).
+
+    Attributes:
+        enabled: run the curriculum; otherwise t_s = 1 (the real tire, no shield) throughout.
+        tire: the curriculum drives the tire model (eq. 4).
+        cbf: the curriculum drives the CBF lambdas (the shield fades out as t_s -> 1).
+        t_start_frac: t_start as a fraction of the run's total steps (paper: 500k of 2M = 0.25).
+        t_end_frac: t_end as a fraction of the total steps (paper: 1.5M of 2M = 0.75).
+    """
+
+    enabled: bool
+    tire: bool
+    cbf: bool
+    t_start_frac: float
+    t_end_frac: float
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Stable-Baselines3 PPO hyperparameters (names as in ``stable_baselines3.PPO``).
+
+    Attributes:
+        learning_rate: Adam step size.
+        n_steps: steps per environment per rollout.
+        batch_size: minibatch size.
+        n_epochs: passes over each rollout.
+        gamma: discount factor.
+        gae_lambda: GAE lambda.
+        clip_range: PPO ratio clip.
+        ent_coef: entropy bonus weight.
+        vf_coef: value loss weight.
+        max_grad_norm: gradient norm clip.
+        log_std_init: initial log standard deviation of the Gaussian around the tanh mean.
+    """
+
+    learning_rate: float
+    n_steps: int
+    batch_size: int
+    n_epochs: int
+    gamma: float
+    gae_lambda: float
+    clip_range: float
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    log_std_init: float
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Policy and value networks (paper: 8 layers x 128, Tanh).
+
+    Attributes:
+        layers: hidden layers of each network.
+        units: units per hidden layer.
+        activation: ``tanh`` or ``relu``.
+    """
+
+    layers: int
+    units: int
+    activation: str
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """How a run is executed.
+
+    Attributes:
+        total_steps: environment steps of the run (``--steps`` overrides).
+        n_envs: parallel environments (one track each, cycling through ``tracks``).
+        tracks: track set name of the registry (``paper16``) used for training.
+        vec_env: ``subproc`` (one process per env) or ``dummy`` (all in this process).
+        seed: seed of the run.
+        checkpoint_every: steps between checkpoints (model, optimiser, normalisation).
+        snapshot_every: steps between policy snapshots added to the self-play pool (0: none).
+        normalize_obs: running mean/std normalisation of observations (VecNormalize).
+        normalize_reward: return-based reward scaling (VecNormalize).
+        clip_obs: normalised observations are clipped to this.
+        device: torch device, ``auto``, ``cpu`` or ``cuda``.
+    """
+
+    total_steps: int
+    n_envs: int
+    tracks: str
+    vec_env: str
+    seed: int
+    checkpoint_every: int
+    snapshot_every: int
+    normalize_obs: bool
+    normalize_reward: bool
+    clip_obs: float
+    device: str
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """The periodic evaluation races (the paper's "wins across training").
+
+    Attributes:
+        every: steps between evaluations (0: none).
+        tracks: track set of the held-out test tracks.
+        opponent: agent name raced against.
+        races_per_track: races per track per evaluation (start sides drawn from the seed).
+        laps: laps per race.
+    """
+
+    every: int
+    tracks: str
+    opponent: str
+    races_per_track: int
+    laps: int
+
+
+@dataclass(frozen=True)
+class OpponentsConfig:
+    """The opponent pool (:class:`~mjrace.train.opponents.PoolConfig`).
+
+    Attributes:
+        agents: registered classical agents in the pool (missing ones are skipped).
+        follower_weight: chance weight of the racing-line follower.
+        agent_weight: chance weight of each classical agent.
+        snapshot_weight: chance weight of the policy snapshots together.
+        speed_min: lowest speed factor of the follower.
+        speed_max: highest speed factor of the follower.
+        max_snapshots: snapshots kept in the pool.
+    """
+
+    agents: list
+    follower_weight: float
+    agent_weight: float
+    snapshot_weight: float
+    speed_min: float
+    speed_max: float
+    max_snapshots: int
+
+
+@dataclass(frozen=True)
+class MethodConfig:
+    """One training method (``ours``, ``ours-no-cbf``, ``thakkar``, ``e2e``).
+
+    Attributes:
+        method: the method's name (the agent name of the trained policy).
+        description: one line.
+        env: :class:`~mjrace.envs.config.EnvConfig` overrides of the training environments
+            (observation reference, target source, CBF shield, race rules, reward weights).
+        curriculum: the t_s schedule.
+        ppo: PPO hyperparameters.
+        network: network sizes.
+        training: run settings.
+        evaluation: periodic evaluation races.
+        opponents: the opponent pool.
+        source: the file it was read from.
+    """
+
+    method: str
+    description: str
+    env: dict
+    curriculum: CurriculumConfig
+    ppo: PPOConfig
+    network: NetworkConfig
+    training: TrainingConfig
+    evaluation: EvaluationConfig
+    opponents: OpponentsConfig
+    source: str = ""
+
+    def env_config(self, **extra: Any):
+        """The training :class:`~mjrace.envs.config.EnvConfig` (plus ``extra`` overrides)."""
+        from mjrace.envs.config import make_config
+
+        return make_config(None, **_merge(self.env, extra))
+
+    def pool_config(self):
+        from mjrace.train.opponents import PoolConfig
+
+        o = self.opponents
+        return PoolConfig(
+            agents=tuple(o.agents), follower_weight=o.follower_weight, agent_weight=o.agent_weight,
+            snapshot_weight=o.snapshot_weight, speed_range=(o.speed_min, o.speed_max),
+            max_snapshots=o.max_snapshots,
+        )
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("source")
+        return d
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def method_names() -> list[str]:
+    """Names of the shipped method files."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def _type_ok(value: Any, tp: Any) -> bool:
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is str:
+        return isinstance(value, str)
+    if tp is list:
+        return isinstance(value, list)
+    if tp is dict:
+        return isinstance(value, dict)
+    return True
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _build(cls: type, data: Any, where: str, source: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: key '{where}' must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if f.name != "source"]
+    names = {f.name for f in fields}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        prefix = f"{where}." if where else ""
+        raise ConfigError(f"{source}: unknown key '{prefix}{unknown[0]}'; valid keys: {sorted(names)}")
+    kwargs = {}
+    for f in fields:
+        key = f"{where}.{f.name}" if where else f.name
+        if f.name not in data:
+            raise ConfigError(f"{source}: missing key '{key}'")
+        tp = hints[f.name]
+        value = data[f.name]
+        if dataclasses.is_dataclass(tp):
+            value = _build(tp, value, key, source)
+        elif not _type_ok(value, tp):
+            raise ConfigError(
+                f"{source}: key '{key}' must be {_type_name(tp)}, got {type(value).__name__} {value!r}"
+            )
+        elif tp is float:
+            value = float(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)
+
+
+def _check(cfg: MethodConfig, source: str) -> None:
+    from mjrace.envs.config import make_config
+
+    def bad(key: str, msg: str) -> ConfigError:
+        return ConfigError(f"{source}: key '{key}' {msg}")
+
+    try:
+        make_config(None, **cfg.env)
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{source}: key 'env': {exc}") from None
+    c = cfg.curriculum
+    if not 0.0 <= c.t_start_frac < c.t_end_frac <= 1.0:
+        raise bad("curriculum", f"needs 0 <= t_start_frac < t_end_frac <= 1, got {c.t_start_frac}, {c.t_end_frac}")
+    p = cfg.ppo
+    for k in ("n_steps", "batch_size", "n_epochs"):
+        if getattr(p, k) < 1:
+            raise bad(f"ppo.{k}", f"must be >= 1, got {getattr(p, k)}")
+    if cfg.network.activation not in ("tanh", "relu"):
+        raise bad("network.activation", f"must be 'tanh' or 'relu', got {cfg.network.activation!r}")
+    if cfg.network.layers < 1 or cfg.network.units < 1:
+        raise bad("network", "layers and units must be >= 1")
+    t = cfg.training
+    if t.vec_env not in ("subproc", "dummy"):
+        raise bad("training.vec_env", f"must be 'subproc' or 'dummy', got {t.vec_env!r}")
+    if t.device not in ("auto", "cpu", "cuda"):
+        raise bad("training.device", f"must be 'auto', 'cpu' or 'cuda', got {t.device!r}")
+    for k in ("total_steps", "n_envs", "checkpoint_every"):
+        if getattr(t, k) < 1:
+            raise bad(f"training.{k}", f"must be >= 1, got {getattr(t, k)}")
+    o = cfg.opponents
+    if not all(isinstance(a, str) for a in o.agents):
+        raise bad("opponents.agents", "must be a list of agent names")
+    if not 0 < o.speed_min <= o.speed_max:
+        raise bad("opponents", f"needs 0 < speed_min <= speed_max, got {o.speed_min}, {o.speed_max}")
+    if cfg.evaluation.laps < 1 or cfg.evaluation.races_per_track < 1:
+        raise bad("evaluation", "laps and races_per_track must be >= 1")
+
+
+def parse_method_config(data: Any, source: str) -> MethodConfig:
+    """A :class:`MethodConfig` from parsed YAML ``data``; errors name ``source`` and the key."""
+    cfg = _build(MethodConfig, data, "", source)
+    cfg = dataclasses.replace(cfg, source=source)
+    _check(cfg, source)
+    return cfg
+
+
+def load_method_config(name_or_path: str | Path, overrides: dict | None = None) -> MethodConfig:
+    """The configuration of method ``name_or_path`` (a shipped name or a YAML file path).
+
+    ``overrides``: dotted keys to values (``{"training.n_envs": 2}``), applied before validation.
+    """
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml"):
+        if not p.exists():
+            raise ConfigError(f"method config file {str(p)!r} does not exist")
+    else:
+        p = CONFIG_DIR / f"{name_or_path}.yaml"
+        if not p.exists():
+            raise UnknownNameError(f"unknown method {str(name_or_path)!r}; valid methods: {', '.join(method_names())}")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    if overrides:
+        if not isinstance(data, dict):
+            raise ConfigError(f"{p}: the file must hold a mapping")
+        for key, value in overrides.items():
+            node = data
+            parts = key.split(".")
+            for part in parts[:-1]:
+                if not isinstance(node.get(part), dict):
+                    raise ConfigError(f"{p}: override key '{key}': '{part}' is not a section")
+                node = node[part]
+            if parts[-1] not in node and not (len(parts) > 1 and parts[0] == "env"):
+                raise ConfigError(f"{p}: override key '{key}' does not exist")
+            node[parts[-1]] = value
+    return parse_method_config(data, str(p))
+
