@@ -239,6 +239,7 @@ class World:
         self._dadr_list = self._dadr.tolist()
         self._wheel_r_list = self._wheel_r.tolist()
         self._wheel_ids_flat = self.wheel_geom_ids.ravel()
+        self._wheel_buf = np.zeros((self._wheel_ids_flat.size, 4))
         self._wheel_angle_list = [0.0] * self.n_cars
 
     # ------------------------------------------------------------------ state
@@ -404,7 +405,9 @@ class World:
             cd, sd = math.cos(half), math.sin(half)
             front = (cd * rw - sd * rz, cd * rx - sd * ry, cd * ry + sd * rx, cd * rz + sd * rw)
             out += front + front + (rw, rx, ry, rz, rw, rx, ry, rz)
-        self.model.geom_quat[self._wheel_ids_flat] = np.reshape(out, (-1, 4))
+        buf = self._wheel_buf
+        buf.ravel()[:] = out
+        self.model.geom_quat[self._wheel_ids_flat] = buf
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:

@@ -163,8 +163,17 @@ def accelerations(
 
 
 def derivatives(state: ArrayLike, u: ArrayLike, params: CarParams, t_s: float = 1.0) -> np.ndarray:
-    """``d state / dt`` of eq. 2, shape like ``state`` (vectorised over leading axes)."""
-    s, _ = _split(state, u)
+    """``d state / dt`` of eq. 2, shape like ``state`` (vectorised over leading axes).
+
+    A single state is evaluated in scalar `math` (no numpy ufunc overhead)."""
+    s, a = _split(state, u)
+    if s.ndim == 1 and a.ndim == 1:
+        phi, vx, vy, w = float(s[2]), float(s[3]), float(s[4]), float(s[5])
+        c = model_coeffs(params, float(t_s))
+        fx, fy, mz = body_forces(c, vx, vy, w, float(a[0]), float(a[1]))
+        cp, sp = math.cos(phi), math.sin(phi)
+        return np.array((vx * cp - vy * sp, vx * sp + vy * cp, w,
+                         fx / c[0] + vy * w, fy / c[0] - vx * w, mz / c[1]))  # fmt: skip
     acc = accelerations(state, u, params, t_s)
     phi, vx, vy, w = s[..., 2], s[..., 3], s[..., 4], s[..., 5]
     cp, sp = np.cos(phi), np.sin(phi)
