@@ -1,0 +1,223 @@
+"""Discrete LQR path tracker on the linearised dynamic bicycle (eq. 2), with a PI speed loop.
+
+Lateral error model (single track, Rajamani's "error dynamics" with axle cornering stiffness
+``C_a = B C D`` of each Pacejka tire, the slope of the magic formula at zero slip)::
+
+    x = (e1, e1', e2, e2'),   u = delta,   disturbance  psi_ref' = v kappa
+
+    e1'' = -(Cf + Cr)/(m v) e1' + (Cf + Cr)/m e2 + (Cr lr - Cf lf)/(m v) e2' + Cf/m delta
+           + ((Cr lr - Cf lf)/(m v) - v) psi_ref'
+    e2'' = (Cr lr - Cf lf)/(Iz v) e1' + (Cf lf - Cr lr)/Iz e2 - (Cf lf^2 + Cr lr^2)/(Iz v) e2'
+           + Cf lf/Iz delta - (Cf lf^2 + Cr lr^2)/(Iz v) psi_ref'
+
+``e1`` is the lateral error to the reference (positive left), ``e2`` the heading error. The
+model is discretised with a zero-order hold at the control period and the gain ``K(v)`` of the
+discrete LQR (``scipy.linalg.solve_discrete_are``) is cached on a speed grid and interpolated.
+The feed-forward is the steady-state steering of the model in a turn of curvature ``kappa``
+(with its steady-state heading error ``e2_ss``), so that ``delta = delta_ss - K (x - x_ss)``.
+
+The reference is the racing line, or the centerline without one, or a planner lane: an
+``AgentObservation.target = (e_target, v_target)`` is a lateral offset from the centerline and
+a speed. Throttle comes from the PI speed loop of :mod:`mjrace.control.reference`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+
+from mjrace.control.agent import AgentContext, AgentObservation, clip_action, register_agent
+from mjrace.control.reference import (
+    FallbackSpeedConfig,
+    ReferencePath,
+    SpeedController,
+    SpeedControllerConfig,
+)
+from mjrace.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class LQRConfig:
+    """Weights and settings of the LQR tracker.
+
+    Attributes:
+        q_e1: state weight on the lateral error ``e1`` (1/m^2).
+        q_e1_dot: weight on ``e1'`` ((s/m)^2).
+        q_e2: weight on the heading error ``e2`` (1/rad^2).
+        q_e2_dot: weight on ``e2'`` ((s/rad)^2).
+        r_delta: input weight on the steering angle (1/rad^2).
+        tire_t_s: tire curriculum scale whose cornering stiffness the model uses (1 = real).
+        stiffness_factor: scale on the cornering stiffness ``B C D`` (below 1 accounts for the
+            tire leaving its linear range at racing slip angles).
+        v_grid_min: lowest speed of the gain grid, m/s (the model is singular at 0; below
+            this the gain of ``v_grid_min`` is used).
+        v_grid_step: spacing of the gain grid, m/s.
+        lane_rate: fastest lateral motion of the lane reference when a planner changes lane,
+            m/s (a step in the lane target becomes a ramp).
+        speed: the longitudinal PI loop.
+        fallback_speed: speed profile used without a racing line.
+    """
+
+    q_e1: float = 1.0
+    q_e1_dot: float = 0.0
+    q_e2: float = 2.0
+    q_e2_dot: float = 0.0
+    r_delta: float = 6.0
+    tire_t_s: float = 1.0
+    stiffness_factor: float = 1.0
+    v_grid_min: float = 2.0
+    v_grid_step: float = 0.5
+    lane_rate: float = 3.0
+    speed: SpeedControllerConfig = field(default_factory=SpeedControllerConfig)
+    fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"LQRConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"LQRConfig.{name} must be > 0, got {getattr(self, name)}")
+
+
+def error_model(car, v: float, cfg: LQRConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous ``(A, B, E)`` of the lateral error model at speed ``v`` (E: ``psi_ref'``)."""
+    from mjrace.vehicle.tire import curriculum_tire
+
+    bf, cf_, df = curriculum_tire(car.B_f, car.C_f, car.D_f, cfg.tire_t_s)
+    br, cr_, dr = curriculum_tire(car.B_r, car.C_r, car.D_r, cfg.tire_t_s)
+    Cf = cfg.stiffness_factor * bf * cf_ * df
+    Cr = cfg.stiffness_factor * br * cr_ * dr
+    m, iz, lf, lr = float(car.m), float(car.I_z), float(car.l_f), float(car.l_r)
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, -(Cf + Cr) / (m * v), (Cf + Cr) / m, (Cr * lr - Cf * lf) / (m * v)],
+            [0.0, 0.0, 0.0, 1.0],
+            [
+                0.0,
+                (Cr * lr - Cf * lf) / (iz * v),
+                (Cf * lf - Cr * lr) / iz,
+                -(Cf * lf**2 + Cr * lr**2) / (iz * v),
+            ],
+        ]
+    )
+    B = np.array([0.0, Cf / m, 0.0, Cf * lf / iz])
+    E = np.array(
+        [0.0, (Cr * lr - Cf * lf) / (m * v) - v, 0.0, -(Cf * lf**2 + Cr * lr**2) / (iz * v)]
+    )
+    return A, B, E
+
+
+def discretise(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of ``x' = A x + B u``."""
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = A
+    M[:n, n] = B
+    Md = expm(M * dt)
+    return Md[:n, :n], Md[:n, n]
+
+
+class GainSchedule:
+    """LQR gains ``K(v)`` and the steady-state feed-forward per unit curvature, on a speed grid."""
+
+    def __init__(self, car, cfg: LQRConfig, dt: float):
+        v_top = max(float(car.v_max), cfg.v_grid_min + cfg.v_grid_step)
+        self.v = np.arange(cfg.v_grid_min, v_top + 1e-9, cfg.v_grid_step)
+        Q = np.diag([cfg.q_e1, cfg.q_e1_dot, cfg.q_e2, cfg.q_e2_dot])
+        R = np.array([[cfg.r_delta]])
+        self.K = np.empty((len(self.v), 4))
+        self.delta_ss = np.empty(len(self.v))  # per unit curvature
+        self.e2_ss = np.empty(len(self.v))  # per unit curvature
+        for i, v in enumerate(self.v):
+            A, B, E = error_model(car, float(v), cfg)
+            Ad, Bd = discretise(A, B, dt)
+            P = solve_discrete_are(Ad, Bd[:, None], Q, R)
+            Bc = Bd[:, None]
+            self.K[i] = np.linalg.solve(R + Bc.T @ P @ Bc, Bc.T @ P @ Ad).ravel()
+            # Steady state in a turn of unit curvature: e1 = e1' = e2' = 0, solve for e2, delta.
+            M = np.array([[A[1, 2], B[1]], [A[3, 2], B[3]]])
+            rhs = -E[[1, 3]] * v
+            e2, dl = np.linalg.solve(M, rhs)
+            self.e2_ss[i], self.delta_ss[i] = e2, dl
+
+    def at(self, v: float) -> tuple[np.ndarray, float, float]:
+        """``(K, delta_ss per kappa, e2_ss per kappa)`` at speed ``v`` (linear interpolation)."""
+        vv = min(max(v, self.v[0]), self.v[-1])
+        x = (vv - self.v[0]) / (self.v[1] - self.v[0])
+        i = min(int(x), len(self.v) - 2)
+        t = x - i
+        K = (1 - t) * self.K[i] + t * self.K[i + 1]
+        d = (1 - t) * self.delta_ss[i] + t * self.delta_ss[i + 1]
+        e2 = (1 - t) * self.e2_ss[i] + t * self.e2_ss[i + 1]
+        return K, float(d), float(e2)
+
+
+@register_agent("lqr", "discrete LQR tracker of the racing line or a planner lane (eq. 2)")
+class LQRAgent:
+    """Discrete LQR tracker of the racing line (or a planner lane) with a PI speed loop."""
+
+    name = "lqr"
+
+    def __init__(self, config: LQRConfig | None = None, **overrides):
+        cfg = config or LQRConfig()
+        if overrides:
+            import dataclasses
+
+            try:
+                cfg = dataclasses.replace(cfg, **overrides)
+            except TypeError as exc:
+                raise ConfigError(f"LQRAgent: {exc}") from exc
+        self.config = cfg
+        self.ref: ReferencePath | None = None
+        self._gains: GainSchedule | None = None
+        self._lane: float | None = None
+        self.last_errors = None
+
+    def reset(self, context: AgentContext, seed: int | None = None) -> None:
+        car = context.car
+        self.car = car
+        self.dt = float(context.control_dt)
+        self.ref = ReferencePath(context.track, car, context.raceline, self.config.fallback_speed)
+        self._gains = GainSchedule(car, self.config, self.dt)
+        self.speed = SpeedController(car, self.config.speed, self.dt)
+        self._lane = None
+
+    def _lane_ref(self, target) -> tuple[float | None, float | None]:
+        if target is None:
+            self._lane = None
+            return None, None
+        e_t, v_t = float(target[0]), float(target[1])
+        if self._lane is None:
+            self._lane = e_t
+        else:
+            step = self.config.lane_rate * self.dt
+            self._lane += min(max(e_t - self._lane, -step), step)
+        return self._lane, (v_t if math.isfinite(v_t) and v_t > 0 else None)
+
+    def act(self, observation: AgentObservation) -> np.ndarray:
+        if self.ref is None or self._gains is None:
+            raise ConfigError("LQRAgent.act called before reset")
+        st = observation.ego
+        vx = float(st[3])
+        lane, v_target = self._lane_ref(observation.target)
+        scfg = self.config.speed
+        err = self.ref.errors(
+            st,
+            lane_offset=lane,
+            v_target=v_target,
+            preview_s=max(vx, 0.0) * scfg.preview_time,
+            preview_samples=scfg.preview_samples,
+        )
+        self.last_errors = err
+        K, d_per_k, e2_per_k = self._gains.at(max(vx, 0.0))
+        x = np.array([err.e1, err.e1_dot, err.e2 - e2_per_k * err.kappa, err.e2_dot])
+        delta = d_per_k * err.kappa - float(K @ x)
+        steer = delta / float(self.car.delta_max)
+        v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
+        throttle = self.speed.throttle(vx, v_ref)
+        return clip_action([throttle, steer])

@@ -1,0 +1,125 @@
+"""Pure-pursuit follower of the racing line (or centerline, or a planner lane).
+
+Geometry: the target point lies a look-ahead distance ``L_d = clip(k_v vx + L_0, L_min, L_max)``
+ahead along the reference; with ``alpha`` the angle from the car's heading to the target point
+and ``L = l_f + l_r`` the wheelbase, the steering is the bicycle arc through it::
+
+    delta = atan(2 L sin(alpha) / L_d)
+
+Throttle comes from the PI loop on the speed profile (scaled by ``speed.speed_factor``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mjrace.control.agent import AgentContext, AgentObservation, clip_action, register_agent
+from mjrace.control.reference import (
+    FallbackSpeedConfig,
+    ReferencePath,
+    SpeedController,
+    SpeedControllerConfig,
+)
+from mjrace.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class PurePursuitConfig:
+    """Settings of the pure-pursuit agent.
+
+    Attributes:
+        lookahead_gain: look-ahead seconds: ``L_d`` grows by this many metres per m/s.
+        lookahead_offset: look-ahead at standstill before clipping, metres.
+        lookahead_min: smallest look-ahead, metres.
+        lookahead_max: largest look-ahead, metres.
+        speed: the longitudinal PI loop; its ``speed_factor`` scales the profile (pure pursuit
+            cuts corners, so it is below 1 by default).
+        fallback_speed: speed profile used without a racing line.
+    """
+
+    lookahead_gain: float = 0.35
+    lookahead_offset: float = 1.0
+    lookahead_min: float = 1.5
+    lookahead_max: float = 12.0
+    speed: SpeedControllerConfig = field(
+        default_factory=lambda: SpeedControllerConfig(speed_factor=0.85)
+    )
+    fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.lookahead_min <= self.lookahead_max:
+            raise ConfigError(
+                "PurePursuitConfig: need 0 < lookahead_min <= lookahead_max, got "
+                f"{self.lookahead_min} and {self.lookahead_max}"
+            )
+        if self.lookahead_gain < 0:
+            raise ConfigError(
+                f"PurePursuitConfig.lookahead_gain must be >= 0, got {self.lookahead_gain}"
+            )
+
+
+@register_agent("pure-pursuit", "pure-pursuit follower of the racing line with its speed profile")
+class PurePursuitAgent:
+    """Pure pursuit on the racing line (centerline without one; a planner lane when set)."""
+
+    name = "pure-pursuit"
+
+    def __init__(self, config: PurePursuitConfig | None = None, **overrides):
+        cfg = config or PurePursuitConfig()
+        if overrides:
+            try:
+                cfg = dataclasses.replace(cfg, **overrides)
+            except TypeError as exc:
+                raise ConfigError(f"PurePursuitAgent: {exc}") from exc
+        self.config = cfg
+        self.ref: ReferencePath | None = None
+        self.last_errors = None
+
+    def reset(self, context: AgentContext, seed: int | None = None) -> None:
+        self.car = context.car
+        self.dt = float(context.control_dt)
+        self.ref = ReferencePath(
+            context.track, self.car, context.raceline, self.config.fallback_speed
+        )
+        self.speed = SpeedController(self.car, self.config.speed, self.dt)
+
+    def act(self, observation: AgentObservation) -> np.ndarray:
+        if self.ref is None:
+            raise ConfigError("PurePursuitAgent.act called before reset")
+        cfg = self.config
+        st = observation.ego
+        x, y, yaw, vx = (float(v) for v in st[:4])
+        target = observation.target
+        lane = None if target is None else float(target[0])
+        v_target = None
+        if target is not None and math.isfinite(float(target[1])) and float(target[1]) > 0:
+            v_target = float(target[1])
+        scfg = cfg.speed
+        err = self.ref.errors(
+            st,
+            lane_offset=lane,
+            v_target=v_target,
+            preview_s=max(vx, 0.0) * scfg.preview_time,
+            preview_samples=scfg.preview_samples,
+        )
+        self.last_errors = err
+        ld = min(
+            max(cfg.lookahead_gain * max(vx, 0.0) + cfg.lookahead_offset, cfg.lookahead_min),
+            cfg.lookahead_max,
+        )
+        if lane is None:
+            p = self.ref.path.xy(err.s + ld)
+        else:
+            p = self.ref.track.to_cartesian(err.s + ld, lane)
+        dx, dy = float(p[0]) - x, float(p[1]) - y
+        alpha = math.atan2(dy, dx) - yaw
+        dist = max(math.hypot(dx, dy), 1e-6)
+        wheelbase = float(self.car.l_f) + float(self.car.l_r)
+        delta = math.atan2(2.0 * wheelbase * math.sin(alpha), dist)
+        v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
+        throttle = self.speed.throttle(vx, v_ref)
+        return clip_action([throttle, delta / float(self.car.delta_max)])
