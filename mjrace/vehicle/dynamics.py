@@ -151,9 +151,9 @@ def accelerations(
     s, a = _split(state, u)
     c = model_coeffs(params, float(t_s))
     if s.ndim == 1 and a.ndim == 1:
-        vx, vy, w = float(s[3]), float(s[4]), float(s[5])
-        fx, fy, mz = body_forces(c, vx, vy, w, float(a[0]), float(a[1]))
-        return np.array((fx / c[0] + vy * w, fy / c[0] - vx * w, mz / c[1]))
+        x3, x4, x5 = float(s[3]), float(s[4]), float(s[5])
+        f0, f1, f2 = body_forces(c, x3, x4, x5, float(a[0]), float(a[1]))
+        return np.array((f0 / c[0] + x4 * x5, f1 / c[0] - x3 * x5, f2 / c[1]))
     lead = np.broadcast_shapes(s.shape[:-1], a.shape[:-1])
     vx, vy, w, d, delta = (
         np.broadcast_to(x, lead) for x in (s[..., 3], s[..., 4], s[..., 5], a[..., 0], a[..., 1])
@@ -168,12 +168,12 @@ def derivatives(state: ArrayLike, u: ArrayLike, params: CarParams, t_s: float = 
     A single state is evaluated in scalar `math` (no numpy ufunc overhead)."""
     s, a = _split(state, u)
     if s.ndim == 1 and a.ndim == 1:
-        phi, vx, vy, w = float(s[2]), float(s[3]), float(s[4]), float(s[5])
+        x2, x3, x4, x5 = float(s[2]), float(s[3]), float(s[4]), float(s[5])
         c = model_coeffs(params, float(t_s))
-        fx, fy, mz = body_forces(c, vx, vy, w, float(a[0]), float(a[1]))
-        cp, sp = math.cos(phi), math.sin(phi)
-        return np.array((vx * cp - vy * sp, vx * sp + vy * cp, w,
-                         fx / c[0] + vy * w, fy / c[0] - vx * w, mz / c[1]))  # fmt: skip
+        f0, f1, f2 = body_forces(c, x3, x4, x5, float(a[0]), float(a[1]))
+        c2, s2 = math.cos(x2), math.sin(x2)
+        return np.array((x3 * c2 - x4 * s2, x3 * s2 + x4 * c2, x5,
+                         f0 / c[0] + x4 * x5, f1 / c[0] - x3 * x5, f2 / c[1]))  # fmt: skip
     acc = accelerations(state, u, params, t_s)
     phi, vx, vy, w = s[..., 2], s[..., 3], s[..., 4], s[..., 5]
     cp, sp = np.cos(phi), np.sin(phi)

@@ -195,11 +195,11 @@ def step_study(car: str | CarParams, cfg: ValidationConfig | None = None) -> dic
                      "within_tolerance": worst <= cfg.study_tolerance})  # fmt: skip
     ok = [r["physics_dt"] for r in rows if r["within_tolerance"]]
     # largest step such that it and every smaller step pass
-    best = dts[0]
+    best: float = dts[0]
     for r in rows:
         if not r["within_tolerance"]:
             break
-        best = r["physics_dt"]
+        best = float(r["physics_dt"])  # type: ignore[arg-type]
     return {
         "car": p.name,
         "reference_dt": dts[0],
