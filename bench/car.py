@@ -29,17 +29,15 @@ class NumpyTireForces:
 
     def __init__(self, forces: cb.TireForces) -> None:
         self.f = forces
-        self.qidx = np.array(forces.qpos_adr)[:, None] + np.arange(7)
+        self.bodies = np.array(forces.body_ids)
         self.didx = np.array(forces.dof_adr)[:, None] + np.arange(6)
         self.c = forces.coeffs[0]
 
     def __call__(self) -> None:
         d = self.f.data
-        q = d.qpos[self.qidx]
+        R = d.xmat[self.bodies].reshape(-1, 3, 3)
         v = d.qvel[self.didx]
-        qw, qx, qy, qz = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
-        ex = np.stack([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy)], 1)
-        ey = np.stack([2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qw * qx)], 1)
+        ex, ey = R[:, :, 0], R[:, :, 1]
         vx = (ex * v[:, :3]).sum(1)
         vy = (ey * v[:, :3]).sum(1)
         u = np.array(self.f.inputs)

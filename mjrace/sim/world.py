@@ -117,7 +117,7 @@ class World:
         self.data = mujoco.MjData(self.model)
         self._cache_ids()
         self._forces = cb.TireForces(
-            self.data, self._qadr.tolist(), self._dadr.tolist(), [model_coeffs(p, self._t_s) for p in self.cars]
+            self.data, self.car_body_ids.tolist(), self._dadr.tolist(), [model_coeffs(p, self._t_s) for p in self.cars]
         )
         self._cb_key = cb.register(self._forces)
         self._finalizer = cb.finalizer(self, self._cb_key, self._forces)

@@ -11,7 +11,7 @@ Compiling a model while a Python callback is set fails in MuJoCo; :func:`compile
 :func:`suspended` clear it around the compile and restore it after.
 
 Speed: the forces are computed in scalar :mod:`math` on Python floats (``tolist()`` once per
-call), from cached addresses; the generalized forces of all cars are written into
+call; body axes from ``xmat``), from cached addresses; the generalized forces of all cars are written into
 ``qfrc_applied`` in one slice assignment. numpy on these 3-element problems costs several times
 more (measured in ``bench/car.py`` and docs/vehicle.md).
 """
@@ -38,22 +38,22 @@ class TireForces:
     tuple (swap it to change the tire scale without a recompile).
     """
 
-    __slots__ = ("data", "qpos_adr", "dof_adr", "coeffs", "inputs", "_qpos", "_qvel", "_qfrc",
+    __slots__ = ("data", "body_ids", "dof_adr", "coeffs", "inputs", "_xmat", "_qvel", "_qfrc",
                  "_lo", "_hi", "__weakref__")  # fmt: skip
 
     def __init__(
         self,
         data: mujoco.MjData,
-        qpos_adr: Sequence[int],
+        body_ids: Sequence[int],
         dof_adr: Sequence[int],
         coeffs: Sequence[Coeffs],
     ) -> None:
         self.data = data
-        self.qpos_adr = [int(a) for a in qpos_adr]
+        self.body_ids = [int(b) for b in body_ids]
         self.dof_adr = [int(a) for a in dof_adr]
         self.coeffs = list(coeffs)
-        self.inputs = [[0.0, 0.0] for _ in self.qpos_adr]
-        self._qpos = data.qpos
+        self.inputs = [[0.0, 0.0] for _ in self.body_ids]
+        self._xmat = data.xmat
         self._qvel = data.qvel
         self._qfrc = data.qfrc_applied
         # all cars' dofs form one contiguous block when the cars are the model's free bodies
@@ -63,18 +63,14 @@ class TireForces:
             raise ValueError("car dofs must be contiguous free joints")
 
     def __call__(self) -> None:
-        qp = self._qpos.tolist()
+        # Inside mj_step the callback runs after the position and velocity stages, so xmat
+        # (body orientation) is that of the current qpos.
+        xm = self._xmat.tolist()
         qv = self._qvel.tolist()
         out: list[float] = []
-        for a, b, c, u in zip(self.qpos_adr, self.dof_adr, self.coeffs, self.inputs):
-            qw, qx, qy, qz = qp[a + 3], qp[a + 4], qp[a + 5], qp[a + 6]
-            # body x and y axes in the world frame (columns 0, 1 of the rotation matrix)
-            exx = 1.0 - 2.0 * (qy * qy + qz * qz)
-            exy = 2.0 * (qx * qy + qw * qz)
-            exz = 2.0 * (qx * qz - qw * qy)
-            eyx = 2.0 * (qx * qy - qw * qz)
-            eyy = 1.0 - 2.0 * (qx * qx + qz * qz)
-            eyz = 2.0 * (qy * qz + qw * qx)
+        for i, b, c, u in zip(self.body_ids, self.dof_adr, self.coeffs, self.inputs):
+            # body x and y axes in the world frame: columns 0 and 1 of the row-major xmat
+            exx, eyx, _, exy, eyy, _, exz, eyz, _ = xm[i]
             v0, v1, v2 = qv[b], qv[b + 1], qv[b + 2]
             vx = exx * v0 + exy * v1 + exz * v2
             vy = eyx * v0 + eyy * v1 + eyz * v2
