@@ -209,7 +209,8 @@ def test_tire_scale_changes_without_recompile(world) -> None:
         world.set_tire_scale(1.5)
 
 
-def test_divergence_is_flagged_not_raised(world) -> None:
+def test_divergence_is_flagged_not_raised(world, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to ./MUJOCO_LOG.TXT
     world.reset()
     world.data.qvel[0] = np.inf
     world.step([[0.0, 0.0], [0.0, 0.0]])
