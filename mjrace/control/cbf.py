@@ -438,7 +438,7 @@ class CBFShield:
             Ax[0:8] = G[:, 0]
             Ax[9:17] = G[:, 1]
             self._qp.update(q=q, l=lo, Ax=Ax)
-            res = self._qp.solve()
+            res = self._qp.solve(raise_error=False)
             info["qp_solves"] += 1
             info["solve_time_us"] += float(res.info.solve_time) * 1e6
             z = res.x

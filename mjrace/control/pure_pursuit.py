@@ -41,12 +41,12 @@ class PurePursuitConfig:
         fallback_speed: speed profile used without a racing line.
     """
 
-    lookahead_gain: float = 0.35
-    lookahead_offset: float = 1.0
-    lookahead_min: float = 1.5
+    lookahead_gain: float = 0.12
+    lookahead_offset: float = 0.8
+    lookahead_min: float = 1.2
     lookahead_max: float = 12.0
     speed: SpeedControllerConfig = field(
-        default_factory=lambda: SpeedControllerConfig(speed_factor=0.85)
+        default_factory=lambda: SpeedControllerConfig(speed_factor=0.8)
     )
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
 

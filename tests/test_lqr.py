@@ -1,0 +1,99 @@
+"""LQR tracker: laps in the World without wall contact, lane tracking, gains, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjrace.control.agent import AgentContext, AgentObservation, make_agent
+from mjrace.control.lqr import GainSchedule, LQRAgent, LQRConfig, discretise, error_model
+from mjrace.errors import ConfigError
+from mjrace.vehicle import load_car
+
+
+def drive(world, track, agent, context, seconds: float, target=None, laps: int = 2):
+    """Run ``agent`` from a standing start at s = 0; lap times, wall-contact steps, e history."""
+    walls, chassis = set(world.wall_geom_ids.tolist()), set(world.chassis_geom_ids.tolist())
+    agent.reset(context, seed=0)
+    p = track.to_cartesian(0.0, 0.0)
+    world.reset(poses=[(p[0], p[1], float(track.heading(0.0)), 0.0)])
+    s_prev, progress, contacts, lap_times, t_lap0, es = 0.0, 0.0, 0, [], 0.0, []
+    dt = world.control_dt
+    for k in range(int(seconds / dt)):
+        obs = AgentObservation(states=world.car_states(), time=k * dt, target=target)
+        world.step(np.asarray(agent.act(obs))[None])
+        d = world.data
+        for c in d.contact[: d.ncon]:
+            g1, g2 = int(c.geom[0]), int(c.geom[1])
+            contacts += (g1 in walls and g2 in chassis) or (g2 in walls and g1 in chassis)
+        s, e = track.to_frenet(world.car_states()[0][:2], s_hint=s_prev)
+        progress += float(track.progress_delta(s, s_prev))
+        s_prev = float(s)
+        es.append(float(e))
+        if progress >= track.length * (len(lap_times) + 1):
+            lap_times.append((k + 1) * dt - t_lap0)
+            t_lap0 = (k + 1) * dt
+            if len(lap_times) >= laps:
+                break
+    return lap_times, contacts, np.array(es)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    from mjrace.raceline import compute_raceline
+    from mjrace.sim.world import World
+    from mjrace.tracks.registry import get_track
+
+    track = get_track("test-0")
+    world = World(track, cars=["h2h"], control_dt=0.02)
+    raceline = compute_raceline(track, car=world.cars[0])
+    yield track, world, raceline
+    world.close()
+
+
+def test_lqr_laps_test_track_without_wall_contact(setup):
+    track, world, raceline = setup
+    ctx = AgentContext(track=track, car=world.cars[0], raceline=raceline, n_cars=1)
+    laps, contacts, _ = drive(world, track, make_agent("lqr"), ctx, seconds=40.0)
+    assert len(laps) == 2, laps
+    assert contacts == 0
+    # The flying lap is close to the racing line's predicted lap time.
+    assert laps[1] < 1.1 * raceline.lap_time
+
+
+def test_lqr_follows_planner_lane(setup):
+    track, world, _ = setup
+    ctx = AgentContext(track=track, car=world.cars[0], raceline=None, n_cars=1)
+    lane = 1.5
+    _, contacts, es = drive(
+        world, track, LQRAgent(), ctx, seconds=12.0, target=np.array([lane, 8.0]), laps=1
+    )
+    assert contacts == 0
+    settled = es[len(es) // 3 :]
+    assert np.mean(np.abs(settled - lane)) < 0.35
+    assert np.max(np.abs(settled - lane)) < 1.2
+
+
+def test_gains_stabilise_the_error_model():
+    car = load_car("h2h")
+    cfg = LQRConfig()
+    gs = GainSchedule(car, cfg, 0.02)
+    for v in (3.0, 10.0, 19.0):
+        A, B, _ = error_model(car, v, cfg)
+        Ad, Bd = discretise(A, B, 0.02)
+        K, _, _ = gs.at(v)
+        rho = max(abs(np.linalg.eigvals(Ad - np.outer(Bd, K))))
+        assert rho < 1.0
+    # Steady-state steering in a left turn is positive and about the kinematic L * kappa at low
+    # speed (understeer adds to it as speed grows for this neutral-steer car it stays close).
+    _, d_per_k, _ = gs.at(3.0)
+    assert d_per_k == pytest.approx(car.l_f + car.l_r, rel=0.2)
+
+
+def test_bad_lqr_settings_are_rejected():
+    with pytest.raises(ConfigError):
+        LQRConfig(r_delta=0.0)
+    with pytest.raises(ConfigError):
+        LQRAgent(not_a_field=1.0)
+    with pytest.raises(ConfigError):
+        LQRAgent().act(AgentObservation(states=np.zeros((1, 6))))
