@@ -257,3 +257,20 @@ def test_world_on_track_has_walls_and_cars_on_road() -> None:
         assert e[0] > 0 > e[1]  # car 0 left of the centreline, car 1 right
         traj = _drive(w, 50, [[0.5, 0.0], [0.5, 0.0]])
         assert np.isfinite(traj).all() and not w.diverged and traj[-1, 0, 3] > 5
+
+
+def test_callback_uninstalled_when_last_world_closes() -> None:
+    import gc
+
+    gc.collect()
+    before = cb.registered_count()  # worlds other tests of this process still hold
+    w = World(None, ["h2h"])
+    assert mujoco.get_mjcb_control() is cb._dispatch
+    assert cb.registered_count() == before + 1
+    w.close()
+    assert cb.registered_count() == before
+    if before == 0:
+        assert mujoco.get_mjcb_control() is None
+        # plain compiles work again with no world alive
+        spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+        assert spec.compile().ngeom == 1

@@ -63,10 +63,12 @@ def cmd_mjcf(args) -> int:
     import mujoco
 
     from mjrace.tracks.mjcf import export_track_mjcf
+    from mjrace.vehicle.callback import suspended
 
     track = _load(args)
     path = export_track_mjcf(track, args.out)
-    model = mujoco.MjModel.from_xml_path(str(path))
+    with suspended():
+        model = mujoco.MjModel.from_xml_path(str(path))
     print(json.dumps({"xml": str(path), "ngeom": int(model.ngeom),
                       "nmesh": int(model.nmesh)}, indent=2))
     return 0

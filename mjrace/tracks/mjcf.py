@@ -570,7 +570,9 @@ def export_track_mjcf(track: Track, out_dir: str | Path,
         raise TrackError(f"cannot create output directory {out}: {exc}") from None
     files: dict[str, bytes] = {}
     spec = build_track_spec(track, config, mesh_files=files)
-    spec.compile()
+    from mjrace.vehicle.callback import compile_spec  # a World's callback must be off to compile
+
+    compile_spec(spec)
     xml = spec.to_xml()
     for fname, data in files.items():
         (out / fname).write_bytes(data)

@@ -104,6 +104,9 @@ def unregister(key: int, forces: TireForces | None = None) -> None:
     current = _REGISTRY.get(key)
     if current is not None and (forces is None or current is forces):
         del _REGISTRY[key]
+    if not _REGISTRY and mujoco.get_mjcb_control() is _dispatch:
+        # No world left: clear the process-global callback so that plain compiles work again.
+        mujoco.set_mjcb_control(None)
 
 
 def finalizer(owner: object, key: int, forces: TireForces) -> weakref.finalize:
