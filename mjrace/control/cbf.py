@@ -116,7 +116,7 @@ class CBFConfig:
     activation_tol: float = 0.0
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
-    max_iter: int = 200
+    max_iter: int = 60
     polishing: bool = False
 
     def __post_init__(self) -> None:
@@ -252,11 +252,11 @@ class CBFShield:
     # ------------------------------------------------------------------ QP
     def _setup_qp(self) -> None:
         cfg = self.config
-        # Variables z = (d, s, sl, sr); OSQP minimises 1/2 z'Pz + q'z.
+        # Variables z = (d, s, sqrt(K) sl, sqrt(K) sr); OSQP minimises 1/2 z'Pz + q'z. Scaling
+        # the slacks by sqrt(K_viol) keeps P well conditioned (K_viol is "very high"); the slack
+        # columns of A carry 1/sqrt(K_viol) instead, which OSQP's equilibration handles well.
         self._P = sp.csc_matrix(
-            np.diag(
-                [2 * cfg.weight_throttle, 2 * cfg.weight_steering, 2 * cfg.K_viol, 2 * cfg.K_viol]
-            )
+            np.diag([2 * cfg.weight_throttle, 2 * cfg.weight_steering, 2.0, 2.0])
         )
         # Rows 0-7: psi_lin + slack >= 0 for (now, end of hold) x (left corner 1, left corner 2,
         # right corner 1, right corner 2), ordered now L1 L2 R1 R2, end L1 L2 R1 R2; row 8 the
@@ -267,6 +267,7 @@ class CBFShield:
         )
         indptr = np.array([0, 9, 18, 23, 28], dtype=np.int64)
         self._Ax = np.ones(28)
+        self._Ax[18:] = 1.0 / math.sqrt(cfg.K_viol)
         A = sp.csc_matrix((self._Ax.copy(), indices, indptr), shape=(12, 4))
         self._l = np.array([-np.inf] * 8 + [-1.0, -1.0, 0.0, 0.0])
         self._u = np.array([np.inf] * 8 + [1.0, 1.0, np.inf, np.inf])
