@@ -59,6 +59,18 @@ def make_vec_env(cfg: MethodConfig, t_s: float, seed: int):
     return VecMonitor(venv)
 
 
+def _sigterm_as_exit() -> None:
+    """Turn SIGTERM into SystemExit so that the vector env's worker processes are closed."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        def handler(signum, frame):
+            raise SystemExit(128 + signum)
+
+        signal.signal(signal.SIGTERM, handler)
+
+
 def _device(name: str) -> str:
     if name != "auto":
         return name
@@ -164,6 +176,7 @@ def train(
     schedule = Schedule.from_config(cfg.curriculum, total)
     seed = cfg.training.seed + done
     venv = make_vec_env(cfg, schedule(done), seed)
+    _sigterm_as_exit()
     try:
         if resume:
             model, vn = _load(out, state, venv, device)

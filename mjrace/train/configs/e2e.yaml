@@ -5,7 +5,8 @@ env:
   observation: {reference: centerline}
   target: {source: none}
   cbf: {enabled: false}
-  race: {laps: 2, max_time_s: 60.0}
+  race: {laps: 2, max_time_s: 40.0, end_on_wall_collision: true}
+  reward: {k_progress: 0.5}   # dense progress shaping (the paper: 0); see docs/training.md
 curriculum:
   enabled: false
   tire: false
@@ -16,7 +17,7 @@ ppo: &ppo
   learning_rate: 3.0e-4
   n_steps: 256
   batch_size: 1024
-  n_epochs: 5
+  n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2

@@ -1,0 +1,88 @@
+"""Training-curve figures from a run folder's ``curves.csv`` and ``evaluation.csv``."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+
+def _rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def _series(rows: list[dict], key: str) -> tuple[list[float], list[float]]:
+    xs, ys = [], []
+    for r in rows:
+        if r.get(key) not in (None, ""):
+            xs.append(float(r["steps"]))
+            ys.append(float(r[key]))
+    return xs, ys
+
+
+def _smooth(ys: list[float], k: int = 5) -> list[float]:
+    out = []
+    for i in range(len(ys)):
+        w = ys[max(0, i - k + 1): i + 1]
+        out.append(sum(w) / len(w))
+    return out
+
+
+def plot_runs(runs: dict[str, Path], out_png: Path, title: str = "training curves") -> Path:
+    """One figure: episode return, laps per episode, progress, t_s and CBF interference per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [("ep_return", "episode return"), ("progress_m", "progress per episode (m)"),
+              ("laps", "laps per episode"), ("t_s", "curriculum t_s"),
+              ("interference", "CBF interference |u - u_ref|"), ("fps", "steps/s (this run)")]
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7))
+    for ax, (key, label) in zip(axes.flat, panels):
+        for name, folder in runs.items():
+            xs, ys = _series(_rows(Path(folder) / "curves.csv"), key)
+            if xs:
+                ax.plot(xs, _smooth(ys) if key not in ("t_s",) else ys, label=name)
+        ax.set_title(label)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png
+
+
+def plot_wins(runs: dict[str, Path], out_png: Path) -> Path:
+    """Win rate and laps completed against the evaluation opponent across training."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for name, folder in runs.items():
+        rows = _rows(Path(folder) / "evaluation.csv")
+        by: dict[float, list[dict]] = {}
+        for r in rows:
+            by.setdefault(float(r["steps"]), []).append(r)
+        xs = sorted(by)
+        if not xs:
+            continue
+        axes[0].plot(xs, [sum(int(r["win"]) for r in by[x]) / len(by[x]) for x in xs], "o-", label=name)
+        axes[1].plot(xs, [sum(int(r["ego_laps"]) for r in by[x]) / len(by[x]) for x in xs], "o-", label=name)
+    axes[0].set_title("win rate vs evaluation opponent")
+    axes[1].set_title("laps completed per race")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png

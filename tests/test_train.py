@@ -1,0 +1,226 @@
+"""Training stack: configs, curriculum, tiny runs with checkpoint/resume, policy agents, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mjrace.errors import ConfigError, MjraceError, UnknownNameError
+from mjrace.train.config import CONFIG_DIR, load_method_config, method_names
+from mjrace.train.curriculum import Schedule
+
+# A small, fast run: 2 in-process envs, a tiny net, racing-line targets (no MCTS), 64-step rollouts.
+TINY = {
+    "training.n_envs": 2, "training.vec_env": "dummy", "training.checkpoint_every": 128,
+    "training.snapshot_every": 128, "ppo.n_steps": 64, "ppo.batch_size": 64, "ppo.n_epochs": 2,
+    "network.layers": 2, "network.units": 16, "evaluation.every": 0,
+    "env.target": {"source": "raceline"},
+}
+
+
+def test_shipped_methods_load() -> None:
+    assert {"ours", "ours-no-cbf", "thakkar", "e2e"} <= set(method_names())
+    ours = load_method_config("ours")
+    assert ours.curriculum.enabled and ours.curriculum.cbf and ours.env["cbf"]["enabled"]
+    assert ours.network.layers == 8 and ours.network.units == 128
+    th = load_method_config("thakkar")
+    assert th.env_config().observation.reference == "centerline"
+    assert th.env_config().target.objective == "min_time" and not th.curriculum.enabled
+    assert load_method_config("e2e").env_config().target.source == "none"
+
+
+def test_unknown_method_lists_valid() -> None:
+    with pytest.raises(UnknownNameError, match="ours-no-cbf"):
+        load_method_config("nope")
+
+
+def _write(tmp_path: Path, mutate) -> Path:
+    data = yaml.safe_load((CONFIG_DIR / "ours.yaml").read_text())
+    mutate(data)
+    p = tmp_path / "m.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_missing_key_names_file_and_key(tmp_path: Path) -> None:
+    p = _write(tmp_path, lambda d: d["ppo"].pop("n_steps"))
+    with pytest.raises(ConfigError, match=r"m\.yaml: missing key 'ppo\.n_steps'"):
+        load_method_config(p)
+
+
+def test_wrong_type_names_file_and_key(tmp_path: Path) -> None:
+    p = _write(tmp_path, lambda d: d["training"].__setitem__("n_envs", "sixteen"))
+    with pytest.raises(ConfigError, match=r"m\.yaml: key 'training\.n_envs' must be int"):
+        load_method_config(p)
+    p = _write(tmp_path, lambda d: d["curriculum"].__setitem__("enabled", 1))
+    with pytest.raises(ConfigError, match="curriculum.enabled' must be bool"):
+        load_method_config(p)
+
+
+def test_unknown_key_and_bad_env_override(tmp_path: Path) -> None:
+    p = _write(tmp_path, lambda d: d["ppo"].__setitem__("learnin_rate", 1.0))
+    with pytest.raises(ConfigError, match="unknown key 'ppo.learnin_rate'"):
+        load_method_config(p)
+    p = _write(tmp_path, lambda d: d["env"].__setitem__("observation", {"reference": "moon"}))
+    with pytest.raises(ConfigError, match=r"m\.yaml: key 'env'.*moon"):
+        load_method_config(p)
+
+
+def test_schedule_values() -> None:
+    s = Schedule(True, 500_000, 1_500_000)
+    assert s(0) == 0.0 and s(500_000) == 0.0
+    assert s(1_000_000) == pytest.approx(0.5)
+    assert s(1_250_000) == pytest.approx(0.75)
+    assert s(1_500_000) == 1.0 and s(3_000_000) == 1.0
+    assert Schedule(False, 0, 1)(0) == 1.0
+    cfg = load_method_config("ours")
+    scaled = Schedule.from_config(cfg.curriculum, 400_000)
+    assert (scaled.t_start, scaled.t_end) == (100_000, 300_000)
+
+
+def test_curriculum_reaches_subprocess_workers() -> None:
+    from mjrace.train.trainer import make_vec_env
+
+    cfg = load_method_config("ours", {"training.n_envs": 2, "env.target": {"source": "raceline"}})
+    venv = make_vec_env(cfg, t_s=0.0, seed=0)
+    try:
+        assert venv.env_method("get_curriculum") == [{"tire": 0.0, "cbf": 0.0}] * 2
+        venv.env_method("set_curriculum", 0.3, True, True)
+        got = venv.env_method("get_curriculum")
+        assert [g["tire"] for g in got] == pytest.approx([0.3, 0.3])
+        assert [g["cbf"] for g in got] == pytest.approx([0.3, 0.3])
+        venv.env_method("set_curriculum", 0.8, True, False)  # tire only
+        got = venv.env_method("get_curriculum")
+        assert [g["tire"] for g in got] == pytest.approx([0.8, 0.8])
+        assert [g["cbf"] for g in got] == pytest.approx([0.3, 0.3])
+    finally:
+        venv.close()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from mjrace.train.trainer import train
+
+    out = tmp_path_factory.mktemp("run") / "ours"
+    summary = train("ours", steps=256, out=out, overrides=dict(TINY), progress=False)
+    return out, summary
+
+
+def test_tiny_run_writes_everything(tiny_run) -> None:
+    out, summary = tiny_run
+    assert summary["steps"] == 256
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert latest["steps"] == 256 and (out / "checkpoints" / latest["model"]).exists()
+    assert (out / "checkpoints" / latest["vecnorm"]).exists()
+    assert (out / "checkpoints" / "ckpt_000000128.zip").exists()
+    assert latest["snapshots"], "a self-play snapshot was taken"
+    rows = (out / "curves.csv").read_text().splitlines()
+    assert rows[0].startswith("steps,") and len(rows) == 1 + 256 // 128
+    t_s = [float(r.split(",")[4]) for r in rows[1:]]
+    assert t_s == sorted(t_s) and t_s[0] == 0.0  # the curriculum ramps
+    assert list((out / "tb").glob("events.out.tfevents.*"))
+
+
+def test_existing_run_needs_resume(tiny_run) -> None:
+    from mjrace.train.trainer import train
+
+    out, _ = tiny_run
+    with pytest.raises(MjraceError, match="--resume"):
+        train("ours", steps=256, out=out, overrides=dict(TINY), progress=False)
+
+
+def test_resume_continues_exactly(tiny_run, tmp_path: Path) -> None:
+    import shutil
+
+    from stable_baselines3 import PPO
+
+    from mjrace.train.trainer import train
+
+    src, _ = tiny_run
+    out = tmp_path / "ours"
+    shutil.copytree(src, out)
+    model = PPO.load(out / "checkpoints" / "ckpt_000000256.zip")
+    obs = np.random.default_rng(0).normal(size=(5, model.observation_space.shape[0])).astype(np.float32)
+    before, _ = model.predict(obs, deterministic=True)
+    # Same checkpoint loaded twice gives the same actions; resuming continues the step counter.
+    again, _ = PPO.load(out / "checkpoints" / "ckpt_000000256.zip").predict(obs, deterministic=True)
+    np.testing.assert_array_equal(before, again)
+    summary = train("ours", steps=384, out=out, resume=True, overrides=dict(TINY), progress=False)
+    assert summary["steps"] == 384
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert latest["steps"] == 384
+    steps = [int(r.split(",")[0]) for r in (out / "curves.csv").read_text().splitlines()[1:]]
+    assert steps == [128, 256, 384]
+    after = PPO.load(out / "checkpoints" / latest["model"])
+    assert after.num_timesteps == 384 and after._n_updates > model._n_updates
+
+
+def test_corrupt_checkpoint_clear_error(tiny_run, tmp_path: Path) -> None:
+    import shutil
+
+    from mjrace.train.policy_agent import CheckpointError
+    from mjrace.train.trainer import train
+
+    src, _ = tiny_run
+    out = tmp_path / "ours"
+    shutil.copytree(src, out)
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    (out / "checkpoints" / latest["model"]).write_bytes(b"not a zip at all")
+    with pytest.raises(CheckpointError, match=latest["model"]):
+        train("ours", steps=512, out=out, resume=True, overrides=dict(TINY), progress=False)
+    (out / "checkpoints" / "latest.json").write_text("{")
+    with pytest.raises(CheckpointError, match="latest.json"):
+        train("ours", steps=512, out=out, resume=True, overrides=dict(TINY), progress=False)
+
+
+def test_policy_agent_own_observation(tiny_run) -> None:
+    from mjrace.control.agent import AgentContext, AgentObservation
+    from mjrace.envs.config import make_config
+    from mjrace.envs.core import RaceCore
+    from mjrace.train.policy_agent import PolicyAgent
+
+    out, _ = tiny_run
+    agent = PolicyAgent.from_file(out / "policy.zip", name="ours")
+    core = RaceCore(make_config(None, track="test-0", observation={"reference": "centerline"}))
+    core.reset(seed=0)
+    agent.reset(AgentContext(track=core.track, car=core.car, index=0, raceline=core.raceline,
+                             extras={"core": core}))
+    states = core.world.car_states()
+    for _ in range(20):
+        ob = AgentObservation(states=states, index=0, time=core.race.time)
+        a = agent.act(ob)
+        assert a.shape == (2,) and np.all(np.abs(a) <= 1.0)
+        core.step(np.stack([a, [0.0, 0.0]]))
+        states = core.world.car_states()
+    # The agent sees e1 to the racing line (its method), not the env's centerline e1.
+    raw = agent.observer.update(states)[0]
+    assert raw[3] != pytest.approx(core.observations[0][3])
+    core.close()
+
+
+def test_corrupt_policy_file(tmp_path: Path) -> None:
+    from mjrace.train.policy_agent import CheckpointError, PolicyAgent
+
+    p = tmp_path / "ours.zip"
+    p.write_bytes(b"\x00" * 10)
+    with pytest.raises(CheckpointError, match="ours.zip"):
+        PolicyAgent.from_file(p)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        PolicyAgent.from_file(tmp_path / "missing.zip")
+
+
+def test_cli_exits_2_on_bad_input(tmp_path: Path, capsys) -> None:
+    from mjrace.cli import main
+
+    assert main(["train", "--method", "nope", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown method" in capsys.readouterr().err
+    p = _write(tmp_path, lambda d: d["ppo"].__setitem__("gamma", "high"))
+    assert main(["train", "--method", str(p), "--out", str(tmp_path / "y")]) == 2
+    assert "ppo.gamma" in capsys.readouterr().err
+    assert main(["train", "--method", "ours", "--resume", "--out", str(tmp_path / "z")]) == 2
+    assert "latest.json" in capsys.readouterr().err
+    assert main(["train", "--method", "ours", "--set", "ppo.nope=1", "--out", str(tmp_path / "w")]) == 2
