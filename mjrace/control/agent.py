@@ -56,8 +56,12 @@ class AgentObservation:
         time: race time in seconds.
         s: ``(n_cars,)`` progress along the centerline in metres (unwrapped: laps * length + s).
         vector: the environment's normalised observation vector for this car, if any.
-        target: the high-level target ``(lane offset e, speed)`` for this car, if a planner runs.
+        target: a high-level target ``(lane offset e on the centerline, speed)`` for a low-level
+            tracker to follow instead of the racing line (set by a planner; ``None``: no target).
         lidar: ``(n_rays,)`` lidar ranges of this car in metres, if computed.
+        path: a reference path for a low-level tracker, as a lateral offset from the centerline
+            with its own speed profile (:class:`mjrace.control.offset_path.OffsetPath`); it
+            replaces the lateral part of ``target`` (a planner's plan as a path).
     """
 
     states: np.ndarray
@@ -67,6 +71,7 @@ class AgentObservation:
     vector: np.ndarray | None = None
     target: np.ndarray | None = None
     lidar: np.ndarray | None = None
+    path: Any = None
 
     @property
     def ego(self) -> np.ndarray:

@@ -9,11 +9,18 @@ the next checkpoint, to a low-level tracker (``lqr``) through ``AgentObservation
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, make_agent, register_agent
+from mjrace.control.offset_path import (
+    OffsetPath,
+    OffsetPathConfig,
+    raceline_speeds,
+    smoothstep_deviation,
+)
 from mjrace.control.planner_targets import build_planner, planner_target
 
 
@@ -27,6 +34,11 @@ class HierarchicalConfig:
         n_lanes: lanes per checkpoint.
         checkpoint_spacing_m: checkpoint spacing when the race does not provide its own.
         iterations: MCTS iterations per decision.
+        follow_raceline_in_optimal_lane: when the plan keeps to the lane the racing line crosses,
+            track the racing line itself instead of that lane's centre.
+        rival_range_m: a rival further than this along the track (ahead or behind) does not
+            interact with the plan's horizon: the plan's lanes then only discretise the racing
+            line, and the car follows the racing line itself.
     """
 
     objective: str = "raceline"
@@ -34,6 +46,8 @@ class HierarchicalConfig:
     n_lanes: int = 5
     checkpoint_spacing_m: float = 10.0
     iterations: int = 200
+    follow_raceline_in_optimal_lane: bool = True
+    rival_range_m: float = 25.0
 
 
 class HierarchicalAgent:
@@ -68,6 +82,15 @@ class HierarchicalAgent:
         self._s = None
         self._progress = None
         self.tracker.reset(dataclasses.replace(context, raceline=raceline), seed=seed)
+        self.car = context.car
+        self._path_cfg = OffsetPathConfig()
+        self._grid = track.sample(self._path_cfg.step_m)
+        self._base = np.asarray(raceline.offset_at(self._grid), dtype=float)
+        self._dev = np.zeros(len(self._grid))
+        self._raceline_path = OffsetPath.from_raceline(track, context.car, raceline, self._path_cfg)
+        self._base_speed = raceline_speeds(track, raceline, self._grid, self._base)
+        self._path = self._raceline_path
+        self._plan_id = None
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -87,9 +110,65 @@ class HierarchicalAgent:
     def act(self, observation: AgentObservation) -> np.ndarray:
         states = observation.states
         e, progress = self._frenet(states, observation.s)
-        target = planner_target(self.planner, observation.index, states, progress, e, observation.time)
-        ob = dataclasses.replace(observation, target=np.asarray(target, dtype=float))
+        planner_target(self.planner, observation.index, states, progress, e, observation.time)
+        plan = self.planner.plan_cache
+        i = observation.index
+        gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
+        near = bool(gaps) and min(gaps) < self.config.rival_range_m
+        if plan is not None and (id(plan), near) != self._plan_id:
+            self._plan_id = (id(plan), near)
+            self._path = self._plan_path(plan) if near else self._back_to_line(plan)
+        v_cap = math.nan
+        if plan is not None and len(plan.ego) > 1 and plan.opponent:
+            v_cap = float(self.planner.game.bin_hi[plan.ego[1].speed_bin])
+        ob = dataclasses.replace(observation, target=np.array([math.nan, v_cap]), path=self._path)
         return self.tracker.act(ob)
+
+    def _back_to_line(self, plan) -> OffsetPath:
+        """No rival near: blend whatever deviation is left back to the racing line."""
+        g = self.planner.game
+        L = self.track.length
+        s_root = float(g.S(plan.root_k))
+        d0 = float(np.interp(s_root % L, self._grid, self._dev, period=L))
+        if abs(d0) < 1e-6:
+            self._dev[:] = 0.0
+            return self._raceline_path
+        step = L / g.K
+        self._dev = smoothstep_deviation(self._grid, L, [s_root, s_root + 2 * step], [d0, 0.0])
+        v_limit = np.where(np.abs(self._dev) < 1e-6, self._base_speed, np.nan)
+        return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)
+
+    def _plan_path(self, plan) -> OffsetPath:
+        """The plan as a path: the racing line, moved to the planned lane at each planned
+        checkpoint whose lane is not the one the racing line crosses (C1 blends in between)."""
+        g = self.planner.game
+        L = self.track.length
+        s_root = float(g.S(plan.root_k))
+        knots_s = [s_root]
+        knots_d = [float(np.interp(s_root % L, self._grid, self._dev, period=L))]
+        moved = False
+        # With a rival in the plan, keep to lane centres: the racing line may run along the
+        # edge of the planned lane, next to the rival's.
+        shortcut = self.config.follow_raceline_in_optimal_lane and not plan.opponent
+        for st in plan.ego[1:]:
+            kk = st.k % g.K
+            s_k = float(g.S(st.k))
+            if shortcut and st.lane == int(g.optimal_lane[kk]):
+                d = 0.0
+            else:
+                d = float(g.lane_offsets[kk, st.lane]) - float(np.interp(s_k % L, self._grid, self._base, period=L))
+                moved = moved or abs(d) > 1e-6
+            knots_s.append(s_k)
+            knots_d.append(d)
+        knots_s.append(knots_s[-1] + (knots_s[-1] - knots_s[-2] if len(knots_s) > 1 else 10.0))
+        knots_d.append(0.0)
+        if not moved and abs(knots_d[0]) < 1e-6:
+            self._dev[:] = 0.0
+            return self._raceline_path
+        self._dev = smoothstep_deviation(self._grid, L, knots_s, knots_d)
+        on_line = np.abs(self._dev) < 1e-6
+        v_limit = np.where(on_line, self._base_speed, np.nan)
+        return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)
 
     @property
     def illegal_lane_changes(self) -> int:

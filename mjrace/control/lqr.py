@@ -17,8 +17,8 @@ The feed-forward is the steady-state steering of the model in a turn of curvatur
 (with its steady-state heading error ``e2_ss``), so that ``delta = delta_ss - K (x - x_ss)``.
 
 The reference is the racing line, or the centerline without one, or a planner lane: an
-``AgentObservation.target = (e_target, v_target)`` is a lateral offset from the centerline and
-a speed. Throttle comes from the PI speed loop of :mod:`mjrace.control.reference`.
+``AgentObservation.target = (e_target, v_target)`` is a lateral offset from the centerline (NaN:
+the racing line) and a speed request (capped by the profile of the followed path). Throttle comes from the PI speed loop of :mod:`mjrace.control.reference`.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action, register_agent
+from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
     ReferencePath,
@@ -59,6 +60,7 @@ class LQRConfig:
             m/s (a step in the lane target becomes a ramp).
         speed: the longitudinal PI loop.
         fallback_speed: speed profile used without a racing line.
+        recovery: the reverse manoeuvre that frees the car after a crash.
     """
 
     q_e1: float = 1.0
@@ -73,6 +75,7 @@ class LQRConfig:
     lane_rate: float = 3.0
     speed: SpeedControllerConfig = field(default_factory=SpeedControllerConfig)
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
 
     def __post_init__(self) -> None:
         for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
@@ -185,35 +188,66 @@ class LQRAgent:
         self.ref = ReferencePath(context.track, car, context.raceline, self.config.fallback_speed)
         self._gains = GainSchedule(car, self.config, self.dt)
         self.speed = SpeedController(car, self.config.speed, self.dt)
+        self.recovery = Recovery(self.config.recovery)
         self._lane = None
 
-    def _lane_ref(self, target) -> tuple[float | None, float | None]:
+    def _lane_ref(self, target, state) -> tuple[float | None, float | None]:
+        """The lane offset to track (``None``: the racing line) and the speed request.
+
+        ``target = (e, v)``: follow the centerline offset ``e`` (a planner lane) at most at ``v``.
+        ``e`` NaN: follow the racing line, at most at ``v`` (NaN: its profile). The lane reference
+        moves at ``lane_rate`` m/s at most: into a lane it starts from where the car is, and back
+        to the racing line it ramps to the line's offset before handing over to it.
+        """
         if target is None:
-            self._lane = None
-            return None, None
-        e_t, v_t = float(target[0]), float(target[1])
-        if self._lane is None:
-            self._lane = e_t
+            e_t, v_t = math.nan, math.nan
         else:
-            step = self.config.lane_rate * self.dt
+            e_t, v_t = float(target[0]), float(target[1])
+        v_out = v_t if math.isfinite(v_t) and v_t > 0 else None
+        step = self.config.lane_rate * self.dt
+        if math.isfinite(e_t):
+            if self._lane is None:
+                self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]
             self._lane += min(max(e_t - self._lane, -step), step)
-        return self._lane, (v_t if math.isfinite(v_t) and v_t > 0 else None)
+            return self._lane, v_out
+        if self._lane is None or self.ref.raceline is None:
+            self._lane = None
+            return None, v_out
+        s_c, _ = self.ref.project_center(np.asarray(state[:2], dtype=float))
+        e_line = float(self.ref.raceline.offset_at(s_c))
+        if abs(e_line - self._lane) <= step:
+            self._lane = None
+            return None, v_out
+        self._lane += min(max(e_line - self._lane, -step), step)
+        return self._lane, v_out
 
     def act(self, observation: AgentObservation) -> np.ndarray:
         if self.ref is None or self._gains is None:
             raise ConfigError("LQRAgent.act called before reset")
         st = observation.ego
         vx = float(st[3])
-        lane, v_target = self._lane_ref(observation.target)
         scfg = self.config.speed
-        err = self.ref.errors(
-            st,
-            lane_offset=lane,
-            v_target=v_target,
-            preview_s=max(vx, 0.0) * scfg.preview_time,
-            preview_samples=scfg.preview_samples,
-        )
+        if observation.path is not None:
+            t = observation.target
+            v_target = None if t is None or not math.isfinite(float(t[1])) else float(t[1])
+            self._lane = None
+            err = self.ref.errors(
+                st, v_target=v_target, preview_s=max(vx, 0.0) * scfg.preview_time,
+                preview_samples=scfg.preview_samples, path=observation.path,
+            )
+        else:
+            lane, v_target = self._lane_ref(observation.target, st)
+            err = self.ref.errors(
+                st,
+                lane_offset=lane,
+                v_target=v_target,
+                preview_s=max(vx, 0.0) * scfg.preview_time,
+                preview_samples=scfg.preview_samples,
+            )
         self.last_errors = err
+        backing = self.recovery.action(observation.time, vx, err.e2)
+        if backing is not None:
+            return clip_action(backing)
         K, d_per_k, e2_per_k = self._gains.at(max(vx, 0.0))
         x = np.array([err.e1, err.e1_dot, err.e2 - e2_per_k * err.kappa, err.e2_dot])
         delta = d_per_k * err.kappa - float(K @ x)

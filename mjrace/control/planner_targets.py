@@ -20,9 +20,14 @@ from mjrace.control.planner import HighLevelPlanner, PlannerConfig
 def build_planner(
     track, raceline, car, n_checkpoints: int, objective: str = "raceline", n_lanes: int = 5,
     iterations: int = 200, seed: int = 0, config: PlannerConfig | None = None,
+    max_lane_change: int = 2,
 ) -> HighLevelPlanner:
     """A planner on ``n_checkpoints`` equally spaced checkpoints of ``track`` (first at s = 0,
-    as the race's), lanes across the width less the car's half width from each wall."""
+    as the race's), lanes across the width less the car's half width from each wall.
+
+    ``max_lane_change`` lanes may be crossed between two checkpoints (the game's lane-change
+    angle limit applies too): the racing line itself crosses up to two of five lanes between
+    checkpoints 10 m apart on the small tracks, and a plan that cannot follow it is slow."""
     from mjrace.raceline.lanes import make_lane_grid
 
     grid = make_lane_grid(
@@ -34,7 +39,8 @@ def build_planner(
         game=dataclasses.replace(cfg.game, objective=objective),
         mcts=dataclasses.replace(cfg.mcts, iterations=iterations, seed=seed),
     )
-    return HighLevelPlanner(grid, PlannerLimits.from_car(car), cfg)
+    limits = PlannerLimits.from_car(car, max_lane_change=max_lane_change)
+    return HighLevelPlanner(grid, limits, cfg)
 
 
 def nearest_other(states: np.ndarray, i: int) -> int | None:

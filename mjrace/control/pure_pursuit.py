@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action, register_agent
+from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
     ReferencePath,
@@ -39,6 +40,7 @@ class PurePursuitConfig:
         speed: the longitudinal PI loop; its ``speed_factor`` scales the profile (pure pursuit
             cuts corners, so it is below 1 by default).
         fallback_speed: speed profile used without a racing line.
+        recovery: the reverse manoeuvre that frees the car after a crash.
     """
 
     lookahead_gain: float = 0.12
@@ -49,6 +51,7 @@ class PurePursuitConfig:
         default_factory=lambda: SpeedControllerConfig(speed_factor=0.8)
     )
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
 
     def __post_init__(self) -> None:
         if not 0 < self.lookahead_min <= self.lookahead_max:
@@ -86,6 +89,7 @@ class PurePursuitAgent:
             context.track, self.car, context.raceline, self.config.fallback_speed
         )
         self.speed = SpeedController(self.car, self.config.speed, self.dt)
+        self.recovery = Recovery(self.config.recovery)
 
     def act(self, observation: AgentObservation) -> np.ndarray:
         if self.ref is None:
@@ -107,6 +111,9 @@ class PurePursuitAgent:
             preview_samples=scfg.preview_samples,
         )
         self.last_errors = err
+        backing = self.recovery.action(observation.time, vx, err.e2)
+        if backing is not None:
+            return clip_action(backing)
         ld = min(
             max(cfg.lookahead_gain * max(vx, 0.0) + cfg.lookahead_offset, cfg.lookahead_min),
             cfg.lookahead_max,

@@ -178,6 +178,43 @@ class FallbackSpeedConfig:
     v_max_fraction: float = 0.9
 
 
+#: Grip fractions for the speed of a planner's lane (the racing line uses the full g-g-v; a
+#: lane keeps a margin, braking is through the rear drive force only: D_r / (D_f + D_r)).
+LANE_SPEED = FallbackSpeedConfig(
+    lateral_accel_fraction=0.9, accel_fraction=0.5, brake_fraction=0.45, step_m=0.5,
+    v_max_fraction=1.0,
+)
+
+
+def _three_pass(kappa: np.ndarray, ds: np.ndarray, v_top: float, a_lat: float, a_acc: float,
+                a_brk: float) -> np.ndarray:
+    """Periodic speed profile: lateral limit, then forward (accel) and backward (brake) passes,
+    each twice around the loop so that the seam is consistent. ``ds[i]`` is the length from
+    sample i to i + 1."""
+    v = np.minimum(v_top, np.sqrt(a_lat / np.maximum(np.abs(kappa), 1e-9)))
+    n = len(v)
+    vl = v.tolist()
+    dl = ds.tolist()
+    for _ in range(2):
+        for i in range(n):
+            j = (i + 1) % n
+            vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_acc * dl[i]))
+    for _ in range(2):
+        for i in range(n - 1, -1, -1):
+            j = (i - 1) % n
+            vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_brk * dl[j]))
+    return np.asarray(vl)
+
+
+def _limits(car, config: FallbackSpeedConfig) -> tuple[float, float, float]:
+    a_grip = (float(car.D_f) + float(car.D_r)) / float(car.m)
+    a = (config.lateral_accel_fraction * a_grip, config.accel_fraction * a_grip,
+         config.brake_fraction * a_grip)
+    if min(a) <= 0:
+        raise ConfigError("fallback speed profile: acceleration fractions must be positive")
+    return a
+
+
 def centerline_speed_profile(
     track, car, config: FallbackSpeedConfig
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -187,28 +224,33 @@ def centerline_speed_profile(
     capped by the top speed, then a forward pass (acceleration limit) and a backward pass (braking
     limit), each run twice around the loop so that the start/finish seam is consistent.
     """
-    a_grip = (float(car.D_f) + float(car.D_r)) / float(car.m)
-    a_lat = config.lateral_accel_fraction * a_grip
-    a_acc = config.accel_fraction * a_grip
-    a_brk = config.brake_fraction * a_grip
-    if min(a_lat, a_acc, a_brk) <= 0:
-        raise ConfigError("fallback speed profile: acceleration fractions must be positive")
+    a_lat, a_acc, a_brk = _limits(car, config)
+    s = track.sample(config.step_m)
+    ds = np.full(len(s), track.length / len(s))
+    v = _three_pass(track.curvature(s), ds, config.v_max_fraction * float(car.v_max),
+                    a_lat, a_acc, a_brk)
+    return s, v
+
+
+def offset_speed_profiles(
+    track, car, offsets: np.ndarray, config: FallbackSpeedConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Speed profiles of the curves at constant lateral offsets ``offsets`` from the centerline.
+
+    The curve at offset ``e`` has curvature ``kappa / (1 - kappa e)`` and length element
+    ``(1 - kappa e) ds``. Returns ``(s, v)`` with ``v`` of shape ``(len(offsets), len(s))`` on the
+    centerline's arc length ``s``: the speed a car may have on that lane at ``s``.
+    """
+    a_lat, a_acc, a_brk = _limits(car, config)
     s = track.sample(config.step_m)
     ds = track.length / len(s)
-    kappa = np.abs(track.curvature(s))
-    v = np.minimum(
-        config.v_max_fraction * float(car.v_max), np.sqrt(a_lat / np.maximum(kappa, 1e-9))
-    )
-    n = len(s)
-    for _ in range(2):
-        for i in range(n):
-            j = (i + 1) % n
-            v[j] = min(v[j], math.sqrt(v[i] ** 2 + 2.0 * a_acc * ds))
-    for _ in range(2):
-        for i in range(n - 1, -1, -1):
-            j = (i - 1) % n
-            v[j] = min(v[j], math.sqrt(v[i] ** 2 + 2.0 * a_brk * ds))
-    return s, v
+    kc = track.curvature(s)
+    v_top = config.v_max_fraction * float(car.v_max)
+    out = np.zeros((len(offsets), len(s)))
+    for k, e in enumerate(np.asarray(offsets, dtype=float)):
+        stretch = np.maximum(1.0 - kc * e, 1e-3)
+        out[k] = _three_pass(kc / stretch, ds * stretch, v_top, a_lat, a_acc, a_brk)
+    return s, out
 
 
 @dataclass
@@ -245,10 +287,14 @@ class ReferencePath:
         fallback: speed profile settings used without a racing line.
     """
 
-    def __init__(self, track, car, raceline=None, fallback: FallbackSpeedConfig | None = None):
+    def __init__(self, track, car, raceline=None, fallback: FallbackSpeedConfig | None = None,
+                 lane_speed: FallbackSpeedConfig | None = None, lane_offsets: int = 9):
         self.track = track
         self.car = car
         self.raceline = raceline
+        self._lane_speed_cfg = lane_speed or LANE_SPEED
+        self._n_lane_offsets = lane_offsets
+        self._lane_profiles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if raceline is not None:
             self.path = raceline.path
             self._speed_fn = raceline.speed
@@ -278,6 +324,45 @@ class ReferencePath:
             return self.speed(s_path)
         return min(self.speed(s_path + distance * k / (samples - 1)) for k in range(samples))
 
+    def lane_speed_ahead(self, s_center: float, lane: float, distance: float, samples: int) -> float:
+        """Smallest speed allowed on the lane at offset ``lane`` over the next ``distance`` m.
+
+        Speed profiles of constant-offset curves (:func:`offset_speed_profiles`) are built once,
+        on first use, for offsets across the track; the lane's speed is interpolated between
+        the two nearest. A planner's lane then gets a braking point for its own curvature,
+        which the racing line's profile does not give.
+        """
+        if self._lane_profiles is None:
+            w = float(max(np.max(self.track.width_left(self.track.sample(1.0))),
+                          np.max(self.track.width_right(self.track.sample(1.0)))))
+            offs = np.linspace(-w, w, self._n_lane_offsets)
+            s_grid, v = offset_speed_profiles(self.track, self.car, offs, self._lane_speed_cfg)
+            self._lane_profiles = (offs, s_grid, v)
+        offs, s_grid, v = self._lane_profiles
+        L = self.track.length
+        k = int(np.clip(np.searchsorted(offs, lane) - 1, 0, len(offs) - 2))
+        w1 = float(np.clip((lane - offs[k]) / (offs[k + 1] - offs[k]), 0.0, 1.0))
+        n = max(samples, 2) if distance > 0 else 1
+        pts = (s_center + np.linspace(0.0, max(distance, 0.0), n)) % L
+        v0 = np.interp(pts, s_grid, v[k], period=L)
+        v1 = np.interp(pts, s_grid, v[k + 1], period=L)
+        return float(np.min((1.0 - w1) * v0 + w1 * v1))
+
+    def _path_errors(self, path, xy, yaw, vx, vy, om, v_target, preview_s, preview_samples):
+        s, e = self.project_center(xy)
+        e_ref, psi_ref, kappa = path.at(s)
+        psi_c = float(self.track.heading_curvature_at(s)[0])
+        e2 = wrap_angle(yaw - psi_ref)
+        c, sn = math.cos(e2), math.sin(e2)
+        e1 = (e - e_ref) * math.cos(psi_ref - psi_c)
+        e1_dot = vx * sn + vy * c
+        s_dot = (vx * c - vy * sn) / max(1.0 - kappa * (e - e_ref), 1e-3)
+        e2_dot = om - kappa * s_dot
+        v_ref = path.speed_ahead(s, preview_s, preview_samples)
+        if v_target is not None:
+            v_ref = min(v_ref, float(v_target))
+        return ReferenceErrors(s, e1, e2, e1_dot, e2_dot, kappa, v_ref)
+
     def project_path(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the followed path, keeping a hint for the next call."""
         s, e = self.path.to_frenet(xy, s_hint=self._s_hint_path)
@@ -299,6 +384,7 @@ class ReferencePath:
         v_target: float | None = None,
         preview_s: float = 0.0,
         preview_samples: int = 1,
+        path=None,
     ) -> ReferenceErrors:
         """Frenet errors of ``state`` to the racing line, or to the lane ``lane_offset``.
 
@@ -306,12 +392,17 @@ class ReferencePath:
             state: ``(x, y, yaw, vx, vy, omega)``.
             lane_offset: planner lane offset from the centerline (positive left); ``None`` follows
                 the racing line (or the centerline without one).
-            v_target: planner speed; ``None`` uses the speed profile.
+            v_target: planner speed, capped by the racing-line profile ahead; ``None`` uses the
+                speed profile.
             preview_s: distance ahead over which the profile minimum is taken (braking preview).
             preview_samples: number of samples in that window.
+            path: an :class:`~mjrace.control.offset_path.OffsetPath` to follow instead (its own
+                speed profile, capped by ``v_target``).
         """
         x, y, yaw, vx, vy, om = (float(v) for v in state[:6])
         xy = np.array([x, y])
+        if path is not None:
+            return self._path_errors(path, xy, yaw, vx, vy, om, v_target, preview_s, preview_samples)
         if lane_offset is None:
             s, e = self.project_path(xy)
             ref = self.path
@@ -333,7 +424,14 @@ class ReferencePath:
         s_dot = (vx * c - vy * sn) / max(1.0 - kappa_c * e, 1e-3)
         e2_dot = om - kappa_c * s_dot
         if v_target is not None:
+            # A planner's speed is a request: never above what the racing-line profile allows
+            # over the braking preview (the planner only sees checkpoints, not the corner between).
             v_ref = float(v_target)
+            if lane_offset is not None:
+                v_ref = min(v_ref, self.lane_speed_ahead(s, float(lane_offset), preview_s,
+                                                         preview_samples))
+            elif self.raceline is not None:
+                v_ref = min(v_ref, self.min_speed_ahead(s, preview_s, preview_samples))
         elif lane_offset is None:
             v_ref = self.min_speed_ahead(s, preview_s, preview_samples)
         else:

@@ -120,7 +120,6 @@ class RaceEnv(gym.Env):
             time=core.race.time,
             s=np.array([r.progress for r in core.race.records]),
             vector=core.observations[index].copy(),
-            target=core.target_values[index].copy(),
             lidar=core.lidar.ranges[index].copy(),
         )
 

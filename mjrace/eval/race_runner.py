@@ -176,8 +176,7 @@ def run_race(
             for i, agent in enumerate(agents):
                 ob = AgentObservation(
                     states=states, index=i, time=core.race.time, s=s_all,
-                    vector=core.observations[i].copy(), target=core.target_values[i].copy(),
-                    lidar=core.lidar.ranges[i].copy(),
+                    vector=core.observations[i].copy(), lidar=core.lidar.ranges[i].copy(),
                 )
                 actions[i] = agent.act(ob)
             before = [r.checkpoints_passed for r in core.race.records]

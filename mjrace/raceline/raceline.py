@@ -139,9 +139,9 @@ class Raceline:
         """Lateral offset e (m, > 0 left) of the line from the centerline at centerline ``s``."""
         if len(self.s_center) == 0:
             raise RacelineError("this racing line has no offsets (read without its track)")
-        sp_ = np.append(self.s_center, self.center_length)
-        ep = np.append(self.offset, self.offset[0])
-        return np.interp(np.mod(s_center, self.center_length), sp_, ep)
+        # periodic interpolation: the samples need not start at s = 0 (a line read from a file)
+        return np.interp(np.mod(s_center, self.center_length), self.s_center, self.offset,
+                         period=self.center_length)
 
     def summary(self) -> dict[str, Any]:
         """The figures the CLI prints."""
