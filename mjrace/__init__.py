@@ -6,9 +6,17 @@ Importing :mod:`mjrace` registers the Gymnasium environments (``mjrace/HeadToHea
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
-from mjrace.errors import MjraceError
+# Every matrix here is tiny (4x4 LQR, 2-variable QPs, 6-state dynamics): BLAS threads only spin,
+# and with many environment processes on few cores they cost more than the work itself (a
+# 0.1 s race measured 2 s of CPU with OpenBLAS threads, 0.12 s without). Set before numpy
+# loads; an explicit setting of the user wins.
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from mjrace.errors import MjraceError  # noqa: E402  (after the thread settings above)
 
 __version__ = "0.1.0"
 

@@ -138,6 +138,36 @@ def test_stuck_wrong_way_off_track(oval):
     assert reasons == [EndReason.STUCK, EndReason.WRONG_WAY, EndReason.OFF_TRACK]
 
 
+def test_stall_ends_a_creeping_car_but_not_a_moving_one(oval):
+    """A car that dithers (moving, never still, no net progress) is stuck once it has made less
+    than stall_progress_m of new progress in stall_time_s; a slow but steady car is not."""
+    cfg = RaceConfig(stall_time_s=2.0, stall_progress_m=2.0, stuck_grace_s=0.5, max_time_s=10.0,
+                     random_start_side=False)
+    race = Race(oval, 2, cfg)
+    race.reset(_states_at(oval, [5.0, 5.0], [0.0, 0.0]))
+    dt, t, t_end = 0.02, 0.0, None
+    while not race.finished:
+        t += dt
+        # car 0 oscillates +-0.5 m at 5 m/s (never still); car 1 crawls at 1.5 m/s
+        s = np.array([5.0 + 0.5 * np.sin(10.0 * t), 5.0 + 1.5 * t])
+        race.update(_states_at(oval, s, [0.0, 0.0], speed=5.0), dt, np.zeros(2, bool), np.zeros((2, 2), bool))
+        if race.records[0].done and t_end is None:
+            t_end = t
+    r0, r1 = race.records
+    assert r0.end_reason == EndReason.STUCK
+    assert t_end == pytest.approx(2.0, abs=0.05)  # its best progress never grew by 2 m
+    assert r1.end_reason == EndReason.TIME_LIMIT
+    # Without the rule the dithering car races on to the time limit.
+    race = Race(oval, 1, RaceConfig(max_time_s=3.0, random_start_side=False))
+    race.reset(_states_at(oval, [5.0], [0.0]))
+    t = 0.0
+    while not race.finished:
+        t += dt
+        race.update(_states_at(oval, [5.0 + 0.5 * np.sin(10.0 * t)], [0.0], speed=5.0), dt,
+                    np.zeros(1, bool), np.zeros((1, 1), bool))
+    assert race.records[0].end_reason == EndReason.TIME_LIMIT
+
+
 def test_time_limit_truncates(oval):
     race = Race(oval, 1, RaceConfig(max_time_s=1.0))
     race.reset(_states_at(oval, [0.0], [0.0]))
@@ -147,7 +177,8 @@ def test_time_limit_truncates(oval):
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"laps": 0}, {"checkpoint_spacing_m": 0.0}, {"max_time_s": -1.0}]
+    "kwargs", [{"laps": 0}, {"checkpoint_spacing_m": 0.0}, {"max_time_s": -1.0},
+               {"stall_time_s": -1.0}, {"stall_progress_m": 0.0}]
 )
 def test_bad_race_config(kwargs):
     with pytest.raises(ConfigError):

@@ -39,6 +39,8 @@ class HierarchicalConfig:
         rival_range_m: a rival further than this along the track (ahead or behind) does not
             interact with the plan's horizon: the plan's lanes then only discretise the racing
             line, and the car follows the racing line itself.
+        merge_slope: steepest lateral slope (metres sideways per metre along the track) of the
+            path back onto the racing line, from the start grid or after a manoeuvre.
     """
 
     objective: str = "raceline"
@@ -48,6 +50,7 @@ class HierarchicalConfig:
     iterations: int = 200
     follow_raceline_in_optimal_lane: bool = True
     rival_range_m: float = 25.0
+    merge_slope: float = 0.25
 
 
 class HierarchicalAgent:
@@ -91,6 +94,8 @@ class HierarchicalAgent:
         self._base_speed = raceline_speeds(track, raceline, self._grid, self._base)
         self._path = self._raceline_path
         self._plan_id = None
+        self._merged = False
+        self._ramp_end = None
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -110,6 +115,12 @@ class HierarchicalAgent:
     def act(self, observation: AgentObservation) -> np.ndarray:
         states = observation.states
         e, progress = self._frenet(states, observation.s)
+        if not self._merged:
+            # From the grid: start the path where the car is and merge onto the racing line.
+            self._merged = True
+            s_i = float(self._s[observation.index])
+            L = self.track.length
+            self._dev[:] = float(e[observation.index]) - float(np.interp(s_i % L, self._grid, self._base, period=L))
         planner_target(self.planner, observation.index, states, progress, e, observation.time)
         plan = self.planner.plan_cache
         i = observation.index
@@ -121,7 +132,10 @@ class HierarchicalAgent:
         v_cap = math.nan
         if plan is not None and len(plan.ego) > 1 and plan.opponent:
             v_cap = float(self.planner.game.bin_hi[plan.ego[1].speed_bin])
-        ob = dataclasses.replace(observation, target=np.array([math.nan, v_cap]), path=self._path)
+        # On the racing line itself, the tracker follows the line's own smooth geometry (lane
+        # mode) rather than its resampled offset copy, whose curvature is noisier.
+        path = None if self._path is self._raceline_path else self._path
+        ob = dataclasses.replace(observation, target=np.array([math.nan, v_cap]), path=path)
         return self.tracker.act(ob)
 
     def _back_to_line(self, plan) -> OffsetPath:
@@ -129,12 +143,16 @@ class HierarchicalAgent:
         g = self.planner.game
         L = self.track.length
         s_root = float(g.S(plan.root_k))
+        if self._ramp_end is not None and s_root < self._ramp_end:
+            return self._path  # already on the way back: keep that ramp (rebuilding shortens nothing)
         d0 = float(np.interp(s_root % L, self._grid, self._dev, period=L))
-        if abs(d0) < 1e-6:
+        if abs(d0) < 1e-6 or self._ramp_end is not None:
+            self._ramp_end = None
             self._dev[:] = 0.0
             return self._raceline_path
-        step = L / g.K
-        self._dev = smoothstep_deviation(self._grid, L, [s_root, s_root + 2 * step], [d0, 0.0])
+        ramp = max(2.0 * L / g.K, abs(d0) / self.config.merge_slope)
+        self._ramp_end = s_root + ramp
+        self._dev = smoothstep_deviation(self._grid, L, [s_root, s_root + ramp], [d0, 0.0])
         v_limit = np.where(np.abs(self._dev) < 1e-6, self._base_speed, np.nan)
         return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)
 
@@ -143,6 +161,7 @@ class HierarchicalAgent:
         checkpoint whose lane is not the one the racing line crosses (C1 blends in between)."""
         g = self.planner.game
         L = self.track.length
+        self._ramp_end = None
         s_root = float(g.S(plan.root_k))
         knots_s = [s_root]
         knots_d = [float(np.interp(s_root % L, self._grid, self._dev, period=L))]

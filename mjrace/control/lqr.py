@@ -58,9 +58,17 @@ class LQRConfig:
         v_grid_step: spacing of the gain grid, m/s.
         lane_rate: fastest lateral motion of the lane reference when a planner changes lane,
             m/s (a step in the lane target becomes a ramp).
+        lane_slope: steepest lateral slope of that ramp, metres sideways per metre travelled
+            (so that a car at low speed, e.g. leaving the grid, does not steer across the road).
+        merge_from_grid: at the first step the lane reference starts where the car is and ramps
+            onto the racing line, instead of demanding the full offset from a standstill.
         speed: the longitudinal PI loop.
         fallback_speed: speed profile used without a racing line.
         recovery: the reverse manoeuvre that frees the car after a crash.
+        slip_limit: the steering may ask the front tire for at most this multiple of its peak
+            slip angle ``tan(pi / 2C) / B`` (beyond the peak the lateral force falls and the car
+            ploughs on; a large LQR error otherwise commands full lock at speed); 0 disables.
+        slip_limit_min_speed: below this speed (m/s) the slip limit does not apply.
     """
 
     q_e1: float = 1.0
@@ -73,15 +81,21 @@ class LQRConfig:
     v_grid_min: float = 2.0
     v_grid_step: float = 0.5
     lane_rate: float = 3.0
+    lane_slope: float = 0.25
+    merge_from_grid: bool = True
     speed: SpeedControllerConfig = field(default_factory=SpeedControllerConfig)
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    slip_limit: float = 1.0
+    slip_limit_min_speed: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"LQRConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate"):
+        if self.slip_limit < 0:
+            raise ConfigError(f"LQRConfig.slip_limit must be >= 0, got {self.slip_limit}")
+        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate", "lane_slope"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"LQRConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -188,8 +202,13 @@ class LQRAgent:
         self.ref = ReferencePath(context.track, car, context.raceline, self.config.fallback_speed)
         self._gains = GainSchedule(car, self.config, self.dt)
         self.speed = SpeedController(car, self.config.speed, self.dt)
+        from mjrace.vehicle.tire import curriculum_tire, peak_slip
+
+        bf, cf_, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, self.config.tire_t_s)
+        self._alpha_peak = self.config.slip_limit * peak_slip(bf, cf_)
         self.recovery = Recovery(self.config.recovery)
         self._lane = None
+        self._merging = self.config.merge_from_grid
 
     def _lane_ref(self, target, state) -> tuple[float | None, float | None]:
         """The lane offset to track (``None``: the racing line) and the speed request.
@@ -204,7 +223,12 @@ class LQRAgent:
         else:
             e_t, v_t = float(target[0]), float(target[1])
         v_out = v_t if math.isfinite(v_t) and v_t > 0 else None
-        step = self.config.lane_rate * self.dt
+        vx = max(float(state[3]), 1.0)
+        step = min(self.config.lane_rate, self.config.lane_slope * vx) * self.dt
+        if self._merging:
+            self._merging = False
+            if self.ref.raceline is not None:
+                self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]
         if math.isfinite(e_t):
             if self._lane is None:
                 self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]
@@ -251,6 +275,9 @@ class LQRAgent:
         K, d_per_k, e2_per_k = self._gains.at(max(vx, 0.0))
         x = np.array([err.e1, err.e1_dot, err.e2 - e2_per_k * err.kappa, err.e2_dot])
         delta = d_per_k * err.kappa - float(K @ x)
+        if self.config.slip_limit > 0 and vx > self.config.slip_limit_min_speed:
+            beta_f = math.atan((float(st[4]) + float(self.car.l_f) * float(st[5])) / vx)
+            delta = min(max(delta, beta_f - self._alpha_peak), beta_f + self._alpha_peak)
         steer = delta / float(self.car.delta_max)
         v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
         throttle = self.speed.throttle(vx, v_ref)

@@ -20,7 +20,7 @@ import numpy as np
 from mjrace.control.agent import AgentContext, AgentObservation, make_agent
 from mjrace.envs.config import EnvConfig, make_config
 from mjrace.envs.core import RaceCore
-from mjrace.errors import MjraceError
+from mjrace.errors import ConfigError, MjraceError
 
 #: Keys of each car's entry in the JSON results (the issue's contract).
 RESULT_KEYS = (
@@ -78,6 +78,14 @@ class VideoConfig:
     height: int = 360
     fps: int = 25
     camera: str = "tv"
+
+    def __post_init__(self) -> None:
+        if self.width < 1 or self.height < 1:
+            raise ConfigError(f"video size must be positive, got {self.width}x{self.height}")
+        if self.fps < 1:
+            raise ConfigError(f"video fps must be >= 1, got {self.fps}")
+        if self.camera not in ("tv", "chase", "overhead"):
+            raise ConfigError(f"unknown video camera {self.camera!r}; valid: tv, chase, overhead")
 
 
 def check_video_path(path: str | os.PathLike) -> Path:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from mjrace.errors import ConfigError
 from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
 
 
@@ -78,6 +79,21 @@ def _done_ids(path: Path) -> dict[str, dict]:
     return done
 
 
+def _check_resume(path: Path, cfg: TournamentConfig, done: dict[str, dict]) -> None:
+    """Refuse to resume races of a tournament with other laps, car or seed (their ids match)."""
+    if not done or not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return
+    diff = [f"{k} {old[k]!r} != {new!r}" for k, new in (("laps", cfg.laps), ("car", cfg.car),
+            ("seed", cfg.seed)) if k in old and old[k] != new]
+    if diff:
+        raise ConfigError(f"{str(path.parent)!r} holds races of another tournament "
+                          f"({', '.join(diff)}); use another output folder")
+
+
 def run_tournament(
     cfg: TournamentConfig,
     out_dir: str | os.PathLike,
@@ -86,9 +102,15 @@ def run_tournament(
 ) -> dict[str, Any]:
     """Run (or resume) the tournament; returns the summary."""
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"tournament output {str(out)!r} is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     log = out / "races.jsonl"
     done = _done_ids(log)
+    _check_resume(out / "config.json", cfg, done)
+    if log.exists() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
+        with log.open("a") as f:  # a line cut by a kill: the next record starts on its own line
+            f.write("\n")
     todo = [r for r in schedule(cfg) if r["id"] not in done]
     write_json_atomic(out / "config.json", {
         "agents": list(cfg.agents), "tracks": list(cfg.tracks), "races_per_pair": cfg.races_per_pair,

@@ -81,7 +81,11 @@ def tv_camera_frame(renderer, world, car: int, config: CameraConfig | None = Non
 
 def overhead_frame(renderer, world) -> np.ndarray:
     """An RGB frame from the track's overhead camera (or the free camera without a track)."""
-    name = getattr(world, "overhead_camera", None)
+    import mujoco
+
+    name = getattr(world, "overhead_camera", None) or "overhead"
+    if mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
+        name = None  # no track (no overhead camera): the free camera
     renderer.update_scene(world.data, camera=name if name else -1)
     return renderer.render()
 

@@ -37,7 +37,7 @@ class RaceRecorder:
         self.renderer = make_renderer(core.model, config.height, config.width)
         self.camera = CameraConfig(mode=config.camera)
         self.writer = imageio.get_writer(str(path), fps=config.fps, codec="libx264", quality=7,
-                                         macro_block_size=8)
+                                         macro_block_size=2)  # H.264 (yuv420p) needs even sizes
         self.period = 1.0 / config.fps
         self.next_time = 0.0
         self.frames = 0

@@ -60,6 +60,10 @@ class RaceConfig:
         stuck_speed_mps: below this speed a car counts as not moving...
         stuck_time_s: ...and after this long without moving it is stuck.
         stuck_grace_s: no stuck detection in the first seconds of the race (standing start).
+        stall_time_s: a car whose best progress has not grown by ``stall_progress_m`` within this
+            many seconds is stuck too (0 disables). This catches a car that creeps or dithers
+            without ever standing still, e.g. one held off the walls by a safety shield.
+        stall_progress_m: progress that resets the stall timer, metres.
         rear_end_cone_deg: half-angle of the forward cone in which the other car must be for a
             contact to count as hitting it from behind.
         end_on_wall_collision: end a car's episode at its first wall collision.
@@ -79,6 +83,8 @@ class RaceConfig:
     stuck_speed_mps: float = 0.3
     stuck_time_s: float = 3.0
     stuck_grace_s: float = 2.0
+    stall_time_s: float = 0.0
+    stall_progress_m: float = 2.0
     rear_end_cone_deg: float = 45.0
     end_on_wall_collision: bool = False
     finish_all: bool = True
@@ -89,6 +95,11 @@ class RaceConfig:
         if self.checkpoint_spacing_m <= 0:
             raise ConfigError(
                 f"RaceConfig.checkpoint_spacing_m must be positive, got {self.checkpoint_spacing_m}"
+            )
+        if self.stall_time_s < 0 or self.stall_progress_m <= 0:
+            raise ConfigError(
+                f"RaceConfig.stall_time_s must be >= 0 and stall_progress_m > 0, got "
+                f"{self.stall_time_s}, {self.stall_progress_m}"
             )
         if self.max_time_s <= 0:
             raise ConfigError(f"RaceConfig.max_time_s must be positive, got {self.max_time_s}")
@@ -115,6 +126,8 @@ class CarRecord:
     opponent_collisions_from_behind: int = 0
     times_hit_from_behind: int = 0
     still_time: float = 0.0
+    stall_progress: float = 0.0
+    stall_since: float = 0.0
     done: bool = False
     end_reason: str | None = None
     raceline_distance_sum: float = 0.0
@@ -308,7 +321,10 @@ class Race:
                 rec.still_time = 0.0
             if rec.done:
                 continue
-            if rec.still_time >= cfg.stuck_time_s:
+            if rec.best_progress >= rec.stall_progress + cfg.stall_progress_m:
+                rec.stall_progress, rec.stall_since = rec.best_progress, t
+            stalled = cfg.stall_time_s > 0 and t > cfg.stuck_grace_s and t - rec.stall_since > cfg.stall_time_s
+            if rec.still_time >= cfg.stuck_time_s or stalled:
                 self._end(rec, EndReason.STUCK)
             elif rec.best_progress - rec.progress > cfg.wrong_way_distance_m:
                 self._end(rec, EndReason.WRONG_WAY)

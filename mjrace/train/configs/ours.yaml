@@ -5,7 +5,9 @@ env:
   observation: {reference: raceline}
   target: {source: planner, objective: raceline, planner_iterations: 50}
   cbf: {enabled: true}
-  race: {laps: 2, max_time_s: 40.0, end_on_wall_collision: true}
+  # The shield keeps the car off the walls, so wall hits rarely end an episode: a car that
+  # stalls (less than 2 m of new progress in 4 s) ends it instead of creeping for 40 s.
+  race: {laps: 2, max_time_s: 40.0, end_on_wall_collision: true, stall_time_s: 4.0}
   reward: {k_progress: 0.5}   # dense progress shaping (the paper: 0); see docs/training.md
 curriculum:
   enabled: true
