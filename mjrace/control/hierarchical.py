@@ -116,11 +116,21 @@ class HierarchicalAgent:
         states = observation.states
         e, progress = self._frenet(states, observation.s)
         if not self._merged:
-            # From the grid: start the path where the car is and merge onto the racing line.
+            # From the grid: when the car is closer to the racing line than its turning radius
+            # (full lock from a standstill would overshoot the line), start the path where the
+            # car is and merge onto the line (the LQR's own rule, LQRConfig.merge_from_grid).
             self._merged = True
             s_i = float(self._s[observation.index])
             L = self.track.length
-            self._dev[:] = float(e[observation.index]) - float(np.interp(s_i % L, self._grid, self._base, period=L))
+            d0 = float(e[observation.index]) - float(np.interp(s_i % L, self._grid, self._base, period=L))
+            r_min = float(self.car.l_f + self.car.l_r) / math.tan(float(self.car.delta_max))
+            alone = len(states) == 1 or all(
+                abs(float(progress[j]) - float(progress[observation.index])) >= self.config.rival_range_m
+                for j in range(len(states)) if j != observation.index
+            )
+            # With a rival alongside, the plan's first path takes the car from where it is.
+            if abs(d0) < r_min and alone:
+                self._dev[:] = d0
         planner_target(self.planner, observation.index, states, progress, e, observation.time)
         plan = self.planner.plan_cache
         i = observation.index

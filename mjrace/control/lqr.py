@@ -58,10 +58,15 @@ class LQRConfig:
         v_grid_step: spacing of the gain grid, m/s.
         lane_rate: fastest lateral motion of the lane reference when a planner changes lane,
             m/s (a step in the lane target becomes a ramp).
-        lane_slope: steepest lateral slope of that ramp, metres sideways per metre travelled
-            (so that a car at low speed, e.g. leaving the grid, does not steer across the road).
-        merge_from_grid: at the first step the lane reference starts where the car is and ramps
-            onto the racing line, instead of demanding the full offset from a standstill.
+        lane_slope_length_m: the steepest lateral slope of that ramp (metres sideways per metre
+            travelled) is this length over the car's smallest turning radius
+            ``(l_f + l_r) / tan(delta_max)``, at most 1: a car with a wide turning circle (a
+            full-size car leaving the grid) merges over a longer distance than a small one.
+        merge_from_grid: at the first step, when the car's offset from the racing line is
+            smaller than its turning radius (a full-lock approach from a standstill would then
+            overshoot the line), the lane reference starts where the car is and ramps onto the
+            line; larger offsets relative to the turning circle are taken directly (a ramp there
+            only delays reaching the line before the first corner).
         speed: the longitudinal PI loop.
         fallback_speed: speed profile used without a racing line.
         recovery: the reverse manoeuvre that frees the car after a crash.
@@ -81,7 +86,7 @@ class LQRConfig:
     v_grid_min: float = 2.0
     v_grid_step: float = 0.5
     lane_rate: float = 3.0
-    lane_slope: float = 0.25
+    lane_slope_length_m: float = 2.0
     merge_from_grid: bool = True
     speed: SpeedControllerConfig = field(default_factory=SpeedControllerConfig)
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
@@ -95,7 +100,7 @@ class LQRConfig:
                 raise ConfigError(f"LQRConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.slip_limit < 0:
             raise ConfigError(f"LQRConfig.slip_limit must be >= 0, got {self.slip_limit}")
-        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate", "lane_slope"):
+        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate", "lane_slope_length_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"LQRConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -206,6 +211,8 @@ class LQRAgent:
 
         bf, cf_, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, self.config.tire_t_s)
         self._alpha_peak = self.config.slip_limit * peak_slip(bf, cf_)
+        self._r_min = float(car.l_f + car.l_r) / math.tan(float(car.delta_max))
+        self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
         self._lane = None
         self._merging = self.config.merge_from_grid
@@ -224,11 +231,13 @@ class LQRAgent:
             e_t, v_t = float(target[0]), float(target[1])
         v_out = v_t if math.isfinite(v_t) and v_t > 0 else None
         vx = max(float(state[3]), 1.0)
-        step = min(self.config.lane_rate, self.config.lane_slope * vx) * self.dt
+        step = min(self.config.lane_rate, self._lane_slope * vx) * self.dt
         if self._merging:
             self._merging = False
             if self.ref.raceline is not None:
-                self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]
+                s_c, e_c = self.ref.project_center(np.asarray(state[:2], dtype=float))
+                if abs(e_c - float(self.ref.raceline.offset_at(s_c))) < self._r_min:
+                    self._lane = e_c
         if math.isfinite(e_t):
             if self._lane is None:
                 self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]

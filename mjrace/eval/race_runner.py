@@ -47,6 +47,9 @@ class RaceSetup:
         time_limit_extra_s: see ``time_limit_factor``.
         n_lanes: lanes per checkpoint for counting illegal lane changes.
         straight_kappa: |curvature| (1/m) under which a checkpoint counts as on a straight.
+        lane_change_range_m: a lane change on a straight is illegal only while another car is
+            within this distance along the track (the rule is about blocking; alone, a car
+            changes lanes freely).
         env_overrides: further :class:`~mjrace.envs.config.EnvConfig` overrides.
     """
 
@@ -60,6 +63,7 @@ class RaceSetup:
     time_limit_extra_s: float = 20.0
     n_lanes: int = 5
     straight_kappa: float = 0.02
+    lane_change_range_m: float = 25.0
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
 
@@ -123,11 +127,11 @@ class _LaneCounter:
         frac = (e + self.wr[k]) / (self.wl[k] + self.wr[k])
         return int(np.clip(math.floor(frac * self.n_lanes), 0, self.n_lanes - 1))
 
-    def update(self, i: int, checkpoint_index: int, e: float) -> None:
+    def update(self, i: int, checkpoint_index: int, e: float, rival_near: bool = True) -> None:
         k = checkpoint_index % len(self.straight)
         lane = self.lane(k, e)
         prev = self.last_lane[i]
-        if prev is not None and lane != prev and self.straight[k]:
+        if prev is not None and lane != prev and self.straight[k] and rival_near:
             self.count[i] += 1
         self.last_lane[i] = lane
 
@@ -191,7 +195,9 @@ def run_race(
             core.step(actions)
             for i, rec in enumerate(core.race.records):
                 if rec.checkpoints_passed != before[i]:
-                    lanes.update(i, rec.checkpoints_passed, rec.e)
+                    gaps = [abs(o.progress - rec.progress) for j, o in enumerate(core.race.records) if j != i]
+                    near = bool(gaps) and min(gaps) < setup.lane_change_range_m
+                    lanes.update(i, rec.checkpoints_passed, rec.e, near)
             if recorder is not None:
                 recorder.maybe_capture()
             if bar is not None:

@@ -4,7 +4,12 @@ description: "PPO tracking the raceline-objective MCTS plan, racing line in the 
 env:
   observation: {reference: raceline}
   target: {source: planner, objective: raceline, planner_iterations: 50}
-  cbf: {enabled: true}
+  # Shield time constants of 0.12 s (the standalone shield's default is 0.25 s): measured in the
+  # t_s = 0 world, 0.12 s keeps a full-throttle, full-lock car off the wall from all 36 test
+  # starts (as 0.25 s does) while an LQR racer behind it laps test-1 in 14.5 s; at 0.25 s the
+  # shield brakes and steers a good driver into spins (wrong way on test-0), and a PPO policy
+  # behind it learned only to creep (docs/training.md).
+  cbf: {enabled: true, shield: {lambda1_0: 0.12, lambda2_0: 0.12}}
   # The shield keeps the car off the walls, so wall hits rarely end an episode: a car that
   # stalls (less than 2 m of new progress in 4 s) ends it instead of creeping for 40 s.
   race: {laps: 2, max_time_s: 40.0, end_on_wall_collision: true, stall_time_s: 4.0}
