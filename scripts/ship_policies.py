@@ -17,8 +17,7 @@ from pathlib import Path
 from mjrace.train.plots import plot_runs, plot_wins
 
 ROOT = Path(__file__).resolve().parents[1]
-METHODS = ("ours", "ours-no-cbf", "thakkar", "e2e")
-ABLATIONS = ("ours-no-curriculum",)  # curves only: not an agent
+METHODS = ("ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum")
 
 
 def reward_after_t_end(runs_root: Path, method: str = "ours", baseline: str = "ours-no-curriculum") -> dict:
@@ -59,11 +58,6 @@ def main() -> None:
             if (run / name).exists():
                 shutil.copyfile(run / name, dest / f"{m}.{name}")
         print(f"{m}: shipped {dest / (m + '.zip')}")
-    for m in ABLATIONS:
-        run = runs_root / m
-        if (run / "curves.csv").exists():
-            runs[m] = run
-            shutil.copyfile(run / "curves.csv", dest / f"{m}.curves.csv")
     plot_runs(runs, ROOT / "docs" / "training_curves.png", "PPO training on paper16 (16 envs)")
     plot_wins(runs, ROOT / "docs" / "training_wins.png")
     if "ours" in runs and "ours-no-curriculum" in runs:

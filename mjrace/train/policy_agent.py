@@ -200,6 +200,7 @@ _DESCRIPTIONS = {
     "ours-no-cbf": "PPO + raceline MCTS, racing line in the observation, tire curriculum only",
     "thakkar": "Thakkar et al.: PPO + min-time MCTS, no racing line, no curriculum",
     "e2e": "end-to-end PPO: no planner, no racing line, no curriculum",
+    "ours-no-curriculum": "ablation: ours trained with no curriculum (the real tire from the start, no shield)",
 }
 for _name, _desc in _DESCRIPTIONS.items():
     register_agent(_name, _desc)(_factory(_name))
