@@ -224,3 +224,26 @@ def test_cli_exits_2_on_bad_input(tmp_path: Path, capsys) -> None:
     assert main(["train", "--method", "ours", "--resume", "--out", str(tmp_path / "z")]) == 2
     assert "latest.json" in capsys.readouterr().err
     assert main(["train", "--method", "ours", "--set", "ppo.nope=1", "--out", str(tmp_path / "w")]) == 2
+
+
+@pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum"])
+def test_shipped_policy_drives_forward(method: str) -> None:
+    """Each shipped policy loads by its agent name, matches its method's observation, and drives:
+    from the grid of a held-out test track it makes progress in 3 s of race time."""
+    from mjrace.control.agent import AgentContext, AgentObservation, make_agent
+    from mjrace.envs.config import make_config
+    from mjrace.envs.core import RaceCore
+
+    agent = make_agent(method)
+    assert agent.meta["method"] == method and agent.meta["num_timesteps"] >= 500_000
+    core = RaceCore(make_config(None, track="test-1", n_cars=1))
+    core.reset(seed=0)
+    agent.reset(AgentContext(track=core.track, car=core.car, index=0, raceline=core.raceline,
+                             extras={"core": core}))
+    for _ in range(150):
+        ob = AgentObservation(states=core.world.car_states(), index=0, time=core.race.time)
+        a = agent.act(ob)
+        assert a.shape == (2,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+        core.step(a[None])
+    assert core.race.records[0].progress > 15.0, core.race.records[0].progress
+    core.close()
