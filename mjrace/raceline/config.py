@@ -17,6 +17,9 @@ class RacelineConfig:
         max_step_m: largest automatic step (m).
         width_margin_m: margin added to the car's width when no width is given (m); the line
             then keeps ``(car width + margin) / 2`` from each boundary.
+        width_margin_length_frac: the margin is at least this fraction of the car's length: a
+            long car's corners swing out further at a given yaw error (a 4.7 m car at 0.05 rad
+            by 0.12 m), so 0.2 m is too little for a full-size car at 35 m/s.
         boundary_tolerance_m: extra clearance kept inside the corridor at the samples, so that
             the spline between samples does not cross the boundary (m).
         max_iterations: re-linearisations of the curvature (QP solves) at most.
@@ -53,6 +56,7 @@ class RacelineConfig:
     min_step_m: float = 0.25
     max_step_m: float = 3.0
     width_margin_m: float = 0.2
+    width_margin_length_frac: float = 0.1
     boundary_tolerance_m: float = 0.0
     max_iterations: int = 20
     curvature_tol: float = 0.01

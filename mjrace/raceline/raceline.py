@@ -217,7 +217,8 @@ def compute_raceline(
     Args:
         track: the track (its centerline and widths).
         width: total width the line keeps clear (its centre stays ``width/2`` from each
-            boundary); default the car's width plus ``config.width_margin_m``.
+            boundary); default the car's width plus ``config.width_margin_m`` (at least
+            ``config.width_margin_length_frac`` of the car's length).
         car: a ``CarParams`` or a car name; gives the default width and the default g-g-v.
         ggv: the g-g-v of the speed profile; default ``GGV.from_car(car)``.
         config: the settings.
@@ -231,7 +232,7 @@ def compute_raceline(
     if width is None:
         if params is None:
             raise RacelineError("give the width to keep clear or a car (whose width is used)")
-        width = float(params.width) + cfg.width_margin_m
+        width = float(params.width) + max(cfg.width_margin_m, cfg.width_margin_length_frac * float(params.length))
     if ggv is None:
         if params is None:
             raise RacelineError("give a g-g-v limit or a car to derive it from")
