@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import wall_contact
 
 from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.control.cbf import CBFConfig, CBFShield, ShieldedAgent
@@ -100,19 +101,8 @@ def test_bad_config_is_rejected(kwargs):
         CBFConfig(**kwargs)
 
 
-def _wall_contact(world, walls: set[int], chassis: set[int]) -> bool:
-    d = world.data
-    for c in d.contact[: d.ncon]:
-        g1, g2 = int(c.geom[0]), int(c.geom[1])
-        if (g1 in walls and g2 in chassis) or (g2 in walls and g1 in chassis):
-            return True
-    return False
-
-
 def _drive_at_wall(world, track, shield, starts, seconds: float = 3.0) -> list[bool]:
     """For each start ``(e, mu, v, side)``: full throttle, full lock towards ``side``'s wall."""
-    walls = set(world.wall_geom_ids.tolist())
-    chassis = set(world.chassis_geom_ids.tolist())
     hits = []
     for e0, mu, v, side in starts:
         st = state_at(track, 10.0, e0, mu, v)
@@ -125,7 +115,7 @@ def _drive_at_wall(world, track, shield, starts, seconds: float = 3.0) -> list[b
             if shield is not None:
                 u, _ = shield.filter(world.car_states()[0], u)
             world.step(u[None])
-            if _wall_contact(world, walls, chassis):
+            if wall_contact(world):
                 hit = True
                 break
         hits.append(hit)
@@ -204,11 +194,10 @@ def test_shielded_agent_wraps_any_agent(world, track):
     assert agent.name == "wall-seeker+cbf"
     st = state_at(track, 10.0, 0.0, 0.0, 8.0)
     world.reset(poses=[(st[0], st[1], st[2], 8.0)])
-    walls, chassis = set(world.wall_geom_ids.tolist()), set(world.chassis_geom_ids.tolist())
     interfered = 0
     for _ in range(100):
         u = agent.act(AgentObservation(states=world.car_states()))
         interfered += agent.last_info["active"]
         world.step(u[None])
-        assert not _wall_contact(world, walls, chassis)
+        assert not wall_contact(world)
     assert interfered > 0

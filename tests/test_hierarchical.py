@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import wall_contact
 
 from mjrace.control.agent import AgentContext, AgentObservation, make_agent
 from mjrace.control.hierarchical import HierarchicalAgent
@@ -237,16 +238,6 @@ def test_recovery_reverses_when_stuck_then_hands_back(heading_error, steer):
     assert all(a is None for a in acts[n_stuck + int(cfg.reverse_time_s / dt) + 1:])
 
 
-def _wall_contacts(world) -> bool:
-    walls, chassis = set(world.wall_geom_ids.tolist()), set(world.chassis_geom_ids.tolist())
-    d = world.data
-    for c in d.contact[: d.ncon]:
-        g1, g2 = int(c.geom[0]), int(c.geom[1])
-        if (g1 in walls and g2 in chassis) or (g2 in walls and g1 in chassis):
-            return True
-    return False
-
-
 @pytest.fixture(scope="module")
 def world0(test0):
     from mjrace.sim.world import World
@@ -271,7 +262,7 @@ def test_recovery_frees_an_lqr_car_facing_a_wall(enabled, car, test0, world0):
         a = np.asarray(agent.act(AgentObservation(states=world0.car_states(), time=k * dt)))
         throttle.append(a[0])
         world0.step(a[None])
-        touching.append(_wall_contacts(world0))
+        touching.append(wall_contact(world0))
         vx.append(world0.car_states()[0][3])
         s, _ = track.to_frenet(world0.car_states()[0][:2], s_hint=s_prev)
         progress += float(track.progress_delta(s, s_prev))
@@ -309,7 +300,7 @@ def test_mcts_lqr_laps_test_track_alone_without_wall_contact(test0, world0):
     for k in range(int(20.0 / dt)):
         a = agent.act(AgentObservation(states=world0.car_states(), time=k * dt))
         world0.step(np.asarray(a)[None])
-        contacts += _wall_contacts(world0)
+        contacts += wall_contact(world0)
         s, _ = track.to_frenet(world0.car_states()[0][:2], s_hint=s_prev)
         progress += float(track.progress_delta(s, s_prev))
         s_prev = float(s)

@@ -115,27 +115,22 @@ class HierarchicalAgent:
     def act(self, observation: AgentObservation) -> np.ndarray:
         states = observation.states
         e, progress = self._frenet(states, observation.s)
+        i = observation.index
+        gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
+        near = bool(gaps) and min(gaps) < self.config.rival_range_m
         if not self._merged:
             # From the grid: when the car is closer to the racing line than its turning radius
             # (full lock from a standstill would overshoot the line), start the path where the
             # car is and merge onto the line (the LQR's own rule, LQRConfig.merge_from_grid).
             self._merged = True
-            s_i = float(self._s[observation.index])
+            s_i = float(self._s[i])
             L = self.track.length
-            d0 = float(e[observation.index]) - float(np.interp(s_i % L, self._grid, self._base, period=L))
-            r_min = float(self.car.l_f + self.car.l_r) / math.tan(float(self.car.delta_max))
-            alone = len(states) == 1 or all(
-                abs(float(progress[j]) - float(progress[observation.index])) >= self.config.rival_range_m
-                for j in range(len(states)) if j != observation.index
-            )
+            d0 = float(e[i]) - float(np.interp(s_i % L, self._grid, self._base, period=L))
             # With a rival alongside, the plan's first path takes the car from where it is.
-            if abs(d0) < r_min and alone:
+            if abs(d0) < float(self.car.turning_radius) and not near:
                 self._dev[:] = d0
-        planner_target(self.planner, observation.index, states, progress, e, observation.time)
+        planner_target(self.planner, i, states, progress, e, observation.time)
         plan = self.planner.plan_cache
-        i = observation.index
-        gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
-        near = bool(gaps) and min(gaps) < self.config.rival_range_m
         if plan is not None and (id(plan), near) != self._plan_id:
             self._plan_id = (id(plan), near)
             self._path = self._plan_path(plan) if near else self._back_to_line(plan)

@@ -211,7 +211,7 @@ class LQRAgent:
 
         bf, cf_, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, self.config.tire_t_s)
         self._alpha_peak = self.config.slip_limit * peak_slip(bf, cf_)
-        self._r_min = float(car.l_f + car.l_r) / math.tan(float(car.delta_max))
+        self._r_min = float(car.turning_radius)
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
         self._lane = None
@@ -260,23 +260,16 @@ class LQRAgent:
         st = observation.ego
         vx = float(st[3])
         scfg = self.config.speed
-        if observation.path is not None:
+        if observation.path is not None:  # a plan path: its own lateral reference
             t = observation.target
-            v_target = None if t is None or not math.isfinite(float(t[1])) else float(t[1])
+            lane, v_target = None, None if t is None or not math.isfinite(float(t[1])) else float(t[1])
             self._lane = None
-            err = self.ref.errors(
-                st, v_target=v_target, preview_s=max(vx, 0.0) * scfg.preview_time,
-                preview_samples=scfg.preview_samples, path=observation.path,
-            )
         else:
             lane, v_target = self._lane_ref(observation.target, st)
-            err = self.ref.errors(
-                st,
-                lane_offset=lane,
-                v_target=v_target,
-                preview_s=max(vx, 0.0) * scfg.preview_time,
-                preview_samples=scfg.preview_samples,
-            )
+        err = self.ref.errors(
+            st, lane_offset=lane, v_target=v_target, preview_s=max(vx, 0.0) * scfg.preview_time,
+            preview_samples=scfg.preview_samples, path=observation.path,
+        )
         self.last_errors = err
         backing = self.recovery.action(observation.time, vx, err.e2)
         if backing is not None:

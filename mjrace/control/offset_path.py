@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from mjrace.control.reference import accel_brake_passes
 from mjrace.errors import ConfigError
 
 
@@ -99,7 +100,7 @@ class OffsetPath:
         if v_limit is not None:
             v_limit = np.asarray(v_limit, dtype=float)
             lim = np.where(np.isfinite(v_limit), v_limit, lim)
-        self.v = _profile(lim, self.ds * stretch, cfg.accel_fraction * a_grip,
+        self.v = accel_brake_passes(lim, self.ds * stretch, cfg.accel_fraction * a_grip,
                           cfg.brake_fraction * a_grip)
         self._inv = 1.0 / self.ds
 
@@ -135,21 +136,6 @@ def raceline_speeds(track, raceline, s: np.ndarray, e: np.ndarray) -> np.ndarray
     """The racing line's profile speed at the centerline places ``(s, e)`` (points on it)."""
     s_rl, _ = raceline.path.to_frenet(track.to_cartesian(s, e))
     return np.asarray(raceline.speed(s_rl), dtype=float)
-
-
-def _profile(limit, ds, a_acc, a_brk) -> np.ndarray:
-    v = np.asarray(limit, dtype=float).tolist()
-    dl = np.broadcast_to(ds, (len(v),)).tolist()
-    n = len(v)
-    for _ in range(2):
-        for i in range(n):
-            j = (i + 1) % n
-            v[j] = min(v[j], math.sqrt(v[i] ** 2 + 2.0 * a_acc * dl[i]))
-    for _ in range(2):
-        for i in range(n - 1, -1, -1):
-            j = (i - 1) % n
-            v[j] = min(v[j], math.sqrt(v[i] ** 2 + 2.0 * a_brk * dl[j]))
-    return np.asarray(v)
 
 
 def smoothstep_deviation(s_grid: np.ndarray, length: float, knots_s: list[float],

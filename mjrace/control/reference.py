@@ -186,15 +186,13 @@ LANE_SPEED = FallbackSpeedConfig(
 )
 
 
-def _three_pass(kappa: np.ndarray, ds: np.ndarray, v_top: float, a_lat: float, a_acc: float,
-                a_brk: float) -> np.ndarray:
-    """Periodic speed profile: lateral limit, then forward (accel) and backward (brake) passes,
-    each twice around the loop so that the seam is consistent. ``ds[i]`` is the length from
-    sample i to i + 1."""
-    v = np.minimum(v_top, np.sqrt(a_lat / np.maximum(np.abs(kappa), 1e-9)))
-    n = len(v)
-    vl = v.tolist()
-    dl = ds.tolist()
+def accel_brake_passes(limit: np.ndarray, ds, a_acc: float, a_brk: float) -> np.ndarray:
+    """A periodic speed profile under the pointwise ``limit``: forward (accel) and backward
+    (brake) passes, each twice around the loop so that the seam is consistent. ``ds[i]`` (or a
+    scalar) is the length from sample i to i + 1."""
+    vl = np.asarray(limit, dtype=float).tolist()
+    n = len(vl)
+    dl = np.broadcast_to(np.asarray(ds, dtype=float), (n,)).tolist()
     for _ in range(2):
         for i in range(n):
             j = (i + 1) % n
@@ -204,6 +202,13 @@ def _three_pass(kappa: np.ndarray, ds: np.ndarray, v_top: float, a_lat: float, a
             j = (i - 1) % n
             vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_brk * dl[j]))
     return np.asarray(vl)
+
+
+def _three_pass(kappa: np.ndarray, ds: np.ndarray, v_top: float, a_lat: float, a_acc: float,
+                a_brk: float) -> np.ndarray:
+    """Periodic speed profile: the lateral limit, then :func:`accel_brake_passes`."""
+    v = np.minimum(v_top, np.sqrt(a_lat / np.maximum(np.abs(kappa), 1e-9)))
+    return accel_brake_passes(v, ds, a_acc, a_brk)
 
 
 def _limits(car, config: FallbackSpeedConfig) -> tuple[float, float, float]:

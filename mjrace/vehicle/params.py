@@ -101,6 +101,11 @@ class CarParams:
         """l_f + l_r (m)."""
         return self.l_f + self.l_r
 
+    @property
+    def turning_radius(self) -> float:
+        """Smallest kinematic turning radius ``wheelbase / tan(delta_max)`` (m)."""
+        return self.wheelbase / math.tan(self.delta_max)
+
     def with_tire_scale(self, t_s: float) -> CarParams:
         """A copy whose Pacejka coefficients are the curriculum tire of eq. 4 at ``t_s``."""
         from mjrace.vehicle.tire import curriculum_tire
