@@ -44,6 +44,10 @@ COEFF_NAMES = (
 
 Coeffs = tuple[float, ...]
 
+# module-level names for the math functions: :func:`body_forces` runs in the physics callback
+# (twice per physics step for two cars), where a global name is cheaper than ``math.<name>``
+_atan, _sin, _cos, _tan, _tanh = math.atan, math.sin, math.cos, math.tan, math.tanh
+
 
 @lru_cache(maxsize=512)
 def model_coeffs(params: CarParams, t_s: float = 1.0) -> Coeffs:
@@ -63,7 +67,7 @@ def body_forces(
 ) -> tuple[float, float, float]:
     """Applied body-frame force ``(F_x, F_y)`` (N) and yaw moment ``M_z`` (N m); scalar `math`."""
     (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll) = c
-    frx = (cm1 - cm2 * vx) * d - croll * math.tanh(vx / vroll) - cd * vx * abs(vx)
+    frx = (cm1 - cm2 * vx) * d - croll * _tanh(vx / vroll) - cd * vx * abs(vx)
     speed = abs(vx)
     if speed >= vkin:
         lam = 1.0
@@ -75,12 +79,12 @@ def body_forces(
     fx = fy = mz = 0.0
     if lam > 0.0:
         sd = delta if vx >= 0.0 else -delta
-        af = sd - math.atan((w * lf + vy) / speed)
-        ar = math.atan((w * lr - vy) / speed)
-        ffy = df * math.sin(cf * math.atan(bf * af))
-        fry = dr * math.sin(cr * math.atan(br * ar))
-        cosd = math.cos(delta)
-        fx = frx - ffy * math.sin(delta)
+        af = sd - _atan((w * lf + vy) / speed)
+        ar = _atan((w * lr - vy) / speed)
+        ffy = df * _sin(cf * _atan(bf * af))
+        fry = dr * _sin(cr * _atan(br * ar))
+        cosd = _cos(delta)
+        fx = frx - ffy * _sin(delta)
         fy = fry + ffy * cosd
         mz = ffy * lf * cosd - fry * lr
         if lam == 1.0:
@@ -90,7 +94,7 @@ def body_forces(
         mz *= lam
     # kinematic bicycle as accelerations, then as the body forces that produce them
     k = 1.0 - lam
-    tand = math.tan(delta)
+    tand = _tan(delta)
     ax = frx / m
     kw = tand / L
     kr = lr * kw
