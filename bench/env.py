@@ -6,6 +6,13 @@ validated physics step, the rate of bare ``mj_step`` on the same model in the sa
 callback, same number of substeps per control step), their cost ratio, the lidar cost per scan,
 and the peak RSS of the process.
 
+The bare-physics baseline replays the environment's own trajectory: the state at the start of
+every control step of one env run and the tire forces of its last substep are recorded, then
+each control step is re-simulated from its recorded state with those forces held and the
+callback cleared (the copy of the state is timed apart and subtracted). Driving cars touch the
+walls and each other like the env's do; an idle model (cars parked at their spawn points, the
+``idle`` figures) steps about twice as fast and would flatter nothing but the ratio.
+
     python bench/env.py [--steps 3000] [--track test-0]
 """
 
@@ -54,7 +61,7 @@ def main() -> None:
                 env.reset(seed=k)
         return time.perf_counter() - t0
 
-    def run_bare() -> float:
+    def run_bare_idle() -> float:
         m, d = world.model, mujoco.MjData(world.model)
         mujoco.mj_resetData(m, d)
         n = args.steps * world.n_substeps
@@ -62,6 +69,34 @@ def main() -> None:
             t0 = time.perf_counter()
             for _ in range(n):
                 mujoco.mj_step(m, d)
+            return time.perf_counter() - t0
+
+    def record() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        d = world.data
+        qpos, qvel, qfrc = [], [], []
+        env.reset(seed=0)
+        for k in range(args.steps):
+            qpos.append(d.qpos.copy())
+            qvel.append(d.qvel.copy())
+            _, _, term, trunc, _ = env.step(actions[k])
+            qfrc.append(d.qfrc_applied.copy())
+            if term or trunc:
+                env.reset(seed=k)
+        return np.array(qpos), np.array(qvel), np.array(qfrc)
+
+    qpos_rec, qvel_rec, qfrc_rec = record()
+
+    def run_bare_replay(simulate: bool = True) -> float:
+        m, d = world.model, mujoco.MjData(world.model)
+        nsub = world.n_substeps
+        with callback.suspended():
+            t0 = time.perf_counter()
+            for k in range(args.steps):
+                d.qpos[:] = qpos_rec[k]
+                d.qvel[:] = qvel_rec[k]
+                d.qfrc_applied[:] = qfrc_rec[k]
+                if simulate:
+                    mujoco.mj_step(m, d, nstep=nsub)
             return time.perf_counter() - t0
 
     def run_world() -> float:
@@ -84,7 +119,9 @@ def main() -> None:
         return (time.perf_counter() - t0) / n
 
     t_env = min(run_env() for _ in range(args.repeats))
-    t_bare = min(run_bare() for _ in range(args.repeats))
+    t_copy = min(run_bare_replay(simulate=False) for _ in range(args.repeats))
+    t_bare = min(run_bare_replay() for _ in range(args.repeats)) - t_copy
+    t_idle = min(run_bare_idle() for _ in range(args.repeats))
     t_world = min(run_world() for _ in range(args.repeats))
     t_scan = min(run_lidar() for _ in range(args.repeats))
     sps = args.steps / t_env
@@ -101,6 +138,8 @@ def main() -> None:
         "bare_mj_step_control_steps_per_s": round(bare_sps, 1),
         "bare_real_time_factor": round(bare_sps * world.control_dt, 2),
         "env_cost_over_bare_physics": round(bare_sps / sps, 2),
+        "bare_mj_step_idle_cars_control_steps_per_s": round(args.steps / t_idle, 1),
+        "env_cost_over_idle_bare_physics": round(t_env / t_idle, 2),
         "world_step_with_tire_callback_per_s": round(args.steps / t_world, 1),
         "env_cost_over_physics_with_callback": round(t_env / t_world, 2),
         "us_per_env_step": round(t_env / args.steps * 1e6, 1),

@@ -186,7 +186,9 @@ def test_subproc_vec_env():
 def test_subproc_vec_env_16():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    venv = SubprocVecEnv([lambda: gym.make("mjrace/HeadToHead-v0", track="test-0") for _ in range(16)])
+    # "mjrace:" makes gymnasium import mjrace in the worker (SB3 starts workers with forkserver,
+    # which does not import the parent's modules, so a bare id is not registered there)
+    venv = SubprocVecEnv([lambda: gym.make("mjrace:mjrace/HeadToHead-v0", track="test-0") for _ in range(16)])
     venv.reset()
     for _ in range(20):
         obs, rew, done, info = venv.step(np.tile([1.0, 0.0], (16, 1)))

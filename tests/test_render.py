@@ -156,3 +156,18 @@ def test_short_race_video_from_run_race(tmp_path):
         reader.close()
     assert frames[0].shape == (H, W, 3)
     assert abs(len(frames) - 0.4 * 25) <= 2
+
+
+@pytest.mark.parametrize("camera", sorted(CAMERAS))
+def test_frames_show_the_current_wheel_spin(scene, camera):
+    """The step loop only integrates the wheel angles; every frame function writes them."""
+    track, world, renderer = scene
+    _place(world, track, START)
+    CAMERAS[camera](renderer, world)
+    q0 = world.model.geom_quat[world.wheel_geom_ids].copy()
+    for _ in range(3):
+        world.step([[1.0, 0.5], [0.0, 0.0]])
+    CAMERAS[camera](renderer, world)
+    q1 = world.model.geom_quat[world.wheel_geom_ids]
+    assert not np.allclose(q0[0], q1[0]) and np.allclose(q0[1], q1[1])
+    _place(world, track, START)

@@ -145,3 +145,21 @@ def test_explicitly_closed_file_drops_the_repeat(tmp_path):
     rows = _square_rows()
     tr = read_tum(_write(tmp_path, rows + [rows[0]]))
     assert len(tr.points) == len(rows)
+
+
+def test_scalar_widths_match_the_vectorised_ones():
+    """Track.widths_at (the control loop's scalar path) equals width_left/width_right, on a
+    track whose widths vary, at any s (wrapped, at the points, between them)."""
+    from mjrace.tracks.track import Track
+
+    u = np.linspace(0.0, 2.0 * np.pi, 60, endpoint=False)
+    xy = np.column_stack([40.0 * np.cos(u), 25.0 * np.sin(u)])
+    wl = 3.0 + np.sin(3 * u)
+    wr = 4.0 + 0.5 * np.cos(5 * u)
+    track = Track(xy, w_right=wr, w_left=wl, name="varying")
+    s = np.concatenate([np.random.default_rng(1).uniform(-20.0, track.length + 20.0, 500),
+                        track.s_points, [0.0, track.length]])
+    got = np.array([track.widths_at(float(v)) for v in s])
+    assert np.allclose(got[:, 0], track.width_left(s), atol=1e-12)
+    assert np.allclose(got[:, 1], track.width_right(s), atol=1e-12)
+    assert got[:, 0].min() < 2.2 and got[:, 0].max() > 3.8  # the widths really vary

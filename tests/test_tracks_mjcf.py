@@ -81,7 +81,7 @@ def test_export_loads_standalone_and_simulates_without_warnings(track, tmp_path)
     finally:
         os.chdir(cwd)
     names = {model.geom(i).name for i in range(model.ngeom)}
-    assert {"road", "wall_left_0", "wall_right_0", "wall_left_visual", "wall_right_visual",
+    assert {"road", "wall_left_0", "wall_right_0", "wall_left_visual_0", "wall_right_visual_0",
             "start_line", "road_visual"} <= names
     # Add a falling ball with a support contact and simulate 2 s.
     spec = mujoco.MjSpec.from_file(str(xml))
@@ -109,7 +109,8 @@ def test_geom_groups_and_masks(track):
     assert np.all(model.geom_contype[ids] == WALL_CONTYPE)
     assert np.all(model.geom_conaffinity[ids] == WALL_CONAFFINITY)
     assert np.all(model.geom_group[ids] == GROUP_WALL_COLLISION)
-    for name in ("wall_left_visual", "wall_right_visual"):
+    assert len(geoms.wall_left_visual) >= 2 and len(geoms.wall_right_visual) >= 2
+    for name in geoms.wall_left_visual + geoms.wall_right_visual:
         g = model.geom(name)
         assert (g.contype[0], g.conaffinity[0], g.group[0]) == (0, 0, GROUP_WALL_RAY)
     for name in geoms.road_visual:
@@ -177,3 +178,34 @@ def test_elevated_banked_track_uses_slabs_and_holds_a_ball():
     s1, e1 = tr.to_frenet(d.qpos[:2].copy(), s_hint=s0)
     z_road = float(tr.elevation(s1) + e1 * np.tan(tr.banking(s1)))
     assert abs(d.qpos[2] - 0.1 - z_road) < 0.05
+
+
+@pytest.mark.parametrize("piece_m", [0.0, 7.0, 20.0])
+def test_wall_ray_mesh_pieces_close_the_loop(track, piece_m):
+    """Rays from the centerline along the normal hit the ray meshes at the boundary everywhere,
+    joins between pieces included (no gaps), whatever the piece length."""
+    from mjrace.tracks.mjcf import TrackMjcfConfig
+
+    spec = mujoco.MjSpec()
+    geoms = add_track_to_spec(spec, track, TrackMjcfConfig(wall_ray_mesh_length_m=piece_m))
+    expected = 1 if piece_m == 0 else max(1, round(track.length / piece_m))
+    assert len(geoms.wall_left_visual) == len(geoms.wall_right_visual) == expected
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    group = np.zeros(6, dtype=np.uint8)
+    group[GROUP_WALL_RAY] = 1
+    gid = np.zeros(1, dtype=np.int32)
+    # every piece join lies within a breakpoint spacing of j * length / pieces; sample densely
+    # around those and evenly elsewhere (off the exact breakpoints: a ray exactly along a shared
+    # triangle edge is a measure-zero case that MuJoCo's ray-triangle test may miss)
+    joins = np.arange(max(expected, 1)) * track.length / max(expected, 1)
+    near = (joins[:, None] + np.linspace(-2.0, 2.0, 41)[None, :] + 0.0037).ravel()
+    s = np.concatenate([np.linspace(0.0, track.length, 400, endpoint=False) + 0.0137, near]) % track.length
+    p = track.xy(s)
+    nrm = track.normal(s)
+    for k in range(len(s)):
+        for sign, width in ((1.0, track.width_left(s[k])), (-1.0, track.width_right(s[k]))):
+            d = mujoco.mj_ray(model, data, [p[k, 0], p[k, 1], 0.1], [*(sign * nrm[k]), 0.0],
+                              group, 1, -1, gid)
+            assert abs(d - width) < 0.05, (s[k], sign, d, width)

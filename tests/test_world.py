@@ -114,6 +114,9 @@ def test_wheels_spin_and_front_wheels_steer(world) -> None:
     world.reset(poses=[[0, 0, 0, 5.0], [0, -2, 0, 0.0]])
     q0 = world.model.geom_quat[world.wheel_geom_ids].copy()
     world.step([[0.0, 1.0], [0.0, 0.0]])
+    # the step only integrates the spin; the quaternions are written when something renders
+    assert np.array_equal(world.model.geom_quat[world.wheel_geom_ids], q0)
+    world.sync_visuals()
     q1 = world.model.geom_quat[world.wheel_geom_ids]
     assert not np.allclose(q0[0], q1[0])  # moving car's wheels turned
     assert np.allclose(q0[1], q1[1])  # the car at rest: wheels still
@@ -248,10 +251,9 @@ def test_world_on_track_has_walls_and_cars_on_road() -> None:
         assert w.wall_geom_ids.size > 10
         names = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in w.wall_geom_ids}
         assert all(n.startswith(("wall_left_", "wall_right_")) for n in names)
-        assert set(w.ray_wall_geom_ids.tolist()) == {
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wall_left_visual"),
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wall_right_visual"),
-        }
+        ray_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in w.ray_wall_geom_ids]
+        assert len(ray_names) >= 4 and all(n.startswith(("wall_left_visual_", "wall_right_visual_")) for n in ray_names)
+        assert {n.split("_")[1] for n in ray_names} == {"left", "right"}
         s = w.reset()
         s_track, e = track.to_frenet(s[:, :2])
         assert e[0] > 0 > e[1]  # car 0 left of the centreline, car 1 right
@@ -274,3 +276,17 @@ def test_callback_uninstalled_when_last_world_closes() -> None:
         # plain compiles work again with no world alive
         spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
         assert spec.compile().ngeom == 1
+
+
+def test_slip_angles_match_the_reference_model_forward_and_reverse(world) -> None:
+    from mjrace.vehicle.dynamics import slip_angles
+
+    for vx in (4.0, 0.05, -3.0):
+        world.reset(poses=[[0.0, 0.0, 0.3, vx], [0.0, 3.0, -0.2, vx]])
+        world.step([[0.2, 0.6], [-0.4, -0.3]])
+        states = world.car_states()
+        got = world.slip_angles()
+        assert np.array_equal(got, world.slip_angles(states))
+        for i, p in enumerate(world.cars):
+            delta = world.last_actions[i, 1] * p.delta_max
+            assert np.allclose(got[i], slip_angles(states[i], delta, p), atol=1e-12)

@@ -41,10 +41,6 @@ from mjrace.sim.race import EndReason, Race
 OBS_FIELDS = ("vx", "vy", "omega", "e1", "e2", "opp_dx", "opp_dy", "target_de", "target_v")
 
 
-def _wrap_angle(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 @dataclass
 class StepResult:
     """One control step of every car (arrays over cars)."""
@@ -90,6 +86,7 @@ class Observer:
         self.target_values = np.zeros((self.n_cars, 2))
         self.obs = np.zeros((self.n_cars, self.obs_dim), dtype=np.float32)
         self._time = -1.0
+        self._projected: np.ndarray | None = None
 
     def reset(self, states: np.ndarray) -> np.ndarray:
         self.ref_s = np.asarray(self.reference.to_frenet(states[:, :2])[0], dtype=float).reshape(-1)
@@ -99,6 +96,7 @@ class Observer:
 
     def project(self, states: np.ndarray) -> None:
         """Frenet (s, e) and heading of every car on the reference line (scalar fast path)."""
+        self._projected = states
         ref = self.reference
         for i in range(self.n_cars):
             s_i, e_i = ref.project_near(float(states[i, 0]), float(states[i, 1]), float(self.ref_s[i]))
@@ -112,44 +110,43 @@ class Observer:
         if t == self._time:
             return self.obs
         self._time = t
-        self.project(states)
+        if states is not self._projected:  # RaceCore.step projects before the race update
+            self.project(states)
         self.target_values = self.targets.update(states)
         oc = self.config
         obs = self.obs
-        e2 = _wrap_angle(states[:, 2] - self.ref_psi)
         inv_opp = 1.0 / oc.opponent_range_m
         records = self.core.race.records
-        for i in range(self.n_cars):
-            x, y, yaw, vx, vy, om = states[i].tolist()
+        rows = states.tolist()
+        targets = self.target_values.tolist()
+        for i, (x, y, yaw, vx, vy, om) in enumerate(rows):
             if self.n_cars > 1:
-                j = _nearest_other(states, i)
-                dx, dy = states[j, 0] - x, states[j, 1] - y
+                # nearest other car (plain Python: n_cars is small)
+                j = min((k for k in range(self.n_cars) if k != i),
+                        key=lambda k: (rows[k][0] - x) ** 2 + (rows[k][1] - y) ** 2)
+                dx, dy = rows[j][0] - x, rows[j][1] - y
                 c, s = math.cos(yaw), math.sin(yaw)
                 ox = min(1.0, max(-1.0, (c * dx + s * dy) * inv_opp))
                 oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
             else:
                 ox, oy = 1.0, 0.0
+            e2 = (yaw - self.ref_psi[i] + math.pi) % (2.0 * math.pi) - math.pi
             obs[i, :9] = (
                 vx / oc.v_scale_mps,
                 vy / oc.vy_scale_mps,
                 om / oc.omega_scale,
                 self.ref_e[i] / oc.e_scale_m,
-                e2[i] / math.pi,
+                e2 / math.pi,
                 ox,
                 oy,
-                (self.target_values[i, 0] - records[i].e) / oc.e_scale_m,
-                self.target_values[i, 1] / oc.v_scale_mps,
+                (targets[i][0] - records[i].e) / oc.e_scale_m,
+                targets[i][1] / oc.v_scale_mps,
             )
-        obs[:, 9:] = self.core.lidar.ranges * (1.0 / self.core.config.lidar.range_m)
-        np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
+        np.multiply(self.core.lidar.ranges, 1.0 / self.core.config.lidar.range_m, out=obs[:, 9:])
+        if not np.isfinite(obs).all():
+            np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
         np.clip(obs, -oc.clip, oc.clip, out=obs)
         return obs
-
-
-def _nearest_other(states: np.ndarray, i: int) -> int:
-    d = (states[:, 0] - states[i, 0]) ** 2 + (states[:, 1] - states[i, 1]) ** 2
-    d[i] = np.inf
-    return int(np.argmin(d))
 
 
 class RaceCore:
@@ -200,6 +197,8 @@ class RaceCore:
         self._geom_car[np.asarray(self.world.chassis_geom_ids, dtype=int)] = np.arange(self.n_cars)
         self._geom_wall = np.zeros(ngeom, dtype=bool)
         self._geom_wall[np.asarray(self.world.wall_geom_ids, dtype=int)] = True
+        self._geom_car_list = self._geom_car.tolist()
+        self._geom_wall_list = self._geom_wall.tolist()
         self._prev_e = np.zeros(self.n_cars)
         self.violation_sq = np.zeros(self.n_cars)
         self.interference = np.zeros(self.n_cars)
@@ -257,8 +256,9 @@ class RaceCore:
             raise ValueError(f"actions must be finite, got {a.tolist()}")
         return a
 
-    def _shield(self, a: np.ndarray) -> None:
-        """Filter the actions of shielded cars in place; record violation and interference."""
+    def _shield(self, a: np.ndarray) -> bool:
+        """Filter the actions of shielded cars in place; record violation and interference.
+        Returns whether any car is shielded."""
         states = None
         for i, sh in enumerate(self.shields):
             if sh is None:
@@ -269,6 +269,7 @@ class RaceCore:
             self.violation_sq[i] = info["violation_left"] ** 2 + info["violation_right"] ** 2
             self.interference[i] = info["interference"]
             a[i] = u
+        return states is not None
 
     def step(self, actions: Any) -> StepResult:
         """Apply ``actions`` ``(n_cars, 2)``, advance one control step, score every car."""
@@ -279,8 +280,9 @@ class RaceCore:
         done_before = np.array([r.done for r in self.race.records])
         # Cars whose race is over coast to a stop.
         a[done_before] = (-1.0, 0.0)
-        self._shield(a)
-        self.world.step(a)
+        if self._shield(a):
+            np.clip(a, -1.0, 1.0, out=a)
+        self.world.step(a, validated=True)
         n = self.n_cars
         if self.world.diverged:
             self.race.abort(EndReason.SIM_DIVERGED)
@@ -297,40 +299,44 @@ class RaceCore:
             self.observer.project(states)
         ev = self.race.update(states, self.dt, wall_contact, car_contact, np.abs(self._metric.ref_e))
         ranges, hits = self.lidar.scan(self.rng)
-        alphas = self.world.slip_angles()
+        alphas = self.world.slip_angles(states).tolist()
+        rr = self.lidar.reward_rays
+        ray_ranges, ray_hits = ranges[:, rr].tolist(), hits[:, rr].tolist()
+        front = self.lidar.front_mask.tolist()
+        rows = states.tolist()
+        crossed, cp_dt, progress = (ev.checkpoint_crossed.tolist(), ev.checkpoint_dt.tolist(),
+                                    ev.progress_delta.tolist())
         cfg = self.config.reward
+        straight_kappa = self.config.target.straight_kappa
         terms = []
         rewards = np.zeros(n)
-        prev_targets = self.observer.target_values
+        prev_targets = self.observer.target_values.tolist()
+        violation = self.violation_sq.tolist()
         for i, rec in enumerate(self.race.records):
             if done_before[i]:
                 terms.append(dict.fromkeys(TERMS, 0.0))
                 continue
             kappa = self.track.heading_curvature_at(rec.s)[1]
             d_tc = 0.0
-            if ev.checkpoint_crossed[i]:
-                d_tc = checkpoint_distance(
-                    rec.e, float(states[i, 3]), prev_targets[i, 0], prev_targets[i, 1], cfg
-                )
-            lat_rate = (rec.e - self._prev_e[i]) / self.dt
+            if crossed[i]:
+                d_tc = checkpoint_distance(rec.e, rows[i][3], prev_targets[i][0], prev_targets[i][1], cfg)
             t = reward_terms(
                 cfg,
-                crossed=int(ev.checkpoint_crossed[i]),
-                checkpoint_dt=float(ev.checkpoint_dt[i]),
+                crossed=crossed[i],
+                checkpoint_dt=cp_dt[i],
                 d_tc=d_tc,
-                on_straight=abs(kappa) < self.config.target.straight_kappa,
-                lateral_rate=lat_rate,
-                ranges=ranges[i],
-                hits=hits[i],
-                reward_rays=self.lidar.reward_rays,
-                front_mask=self.lidar.front_mask,
-                speed=float(states[i, 3]),
-                v_target=float(prev_targets[i, 1]),
+                on_straight=abs(kappa) < straight_kappa,
+                lateral_rate=(rec.e - self._prev_e[i]) / self.dt,
+                ray_ranges=ray_ranges[i],
+                ray_hits=ray_hits[i],
+                front=front,
+                speed=rows[i][3],
+                v_target=prev_targets[i][1],
                 throttle=float(a[i, 0]),
-                alpha_f=float(alphas[i, 0]),
-                alpha_r=float(alphas[i, 1]),
-                violation_sq=float(self.violation_sq[i]),
-                progress=float(ev.progress_delta[i]),
+                alpha_f=alphas[i][0],
+                alpha_r=alphas[i][1],
+                violation_sq=violation[i],
+                progress=progress[i],
             )
             terms.append(t)
             rewards[i] = sum(t.values())
@@ -342,21 +348,26 @@ class RaceCore:
 
     # ------------------------------------------------------------------ pieces
     def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(wall (n,), cars (n, n))``: which cars touch a wall, which touch each other now.
+
+        A plain loop over the few active contacts (Python lists of the geom classes, cached at
+        build): cheaper than a dozen small numpy operations at every control step.
+        """
         n = self.n_cars
         wall = np.zeros(n, dtype=bool)
         cars = np.zeros((n, n), dtype=bool)
         ncon = self.data.ncon
         if ncon:
-            g = self.data.contact.geom[:ncon]
-            c1 = self._geom_car[g[:, 0]]
-            c2 = self._geom_car[g[:, 1]]
-            w1 = self._geom_wall[g[:, 0]]
-            w2 = self._geom_wall[g[:, 1]]
-            wall[c1[(c1 >= 0) & w2]] = True
-            wall[c2[(c2 >= 0) & w1]] = True
-            both = (c1 >= 0) & (c2 >= 0)
-            cars[c1[both], c2[both]] = True
-            cars[c2[both], c1[both]] = True
+            car_of, is_wall = self._geom_car_list, self._geom_wall_list
+            for g1, g2 in self.data.contact.geom[:ncon].tolist():
+                c1, c2 = car_of[g1], car_of[g2]
+                if c1 >= 0:
+                    if c2 >= 0:
+                        cars[c1, c2] = cars[c2, c1] = True
+                    elif is_wall[g2]:
+                        wall[c1] = True
+                elif c2 >= 0 and is_wall[g1]:
+                    wall[c2] = True
         return wall, cars
 
     # ------------------------------------------------------------------ info

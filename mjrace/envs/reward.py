@@ -25,6 +25,8 @@ Terms (names are the keys of ``info["reward_terms"]``; DESIGN.md "Rewards"):
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,7 +84,7 @@ def checkpoint_distance(
     """``d_tc``: how far a checkpoint crossing at ``(e, v)`` missed the target ``(e, v)``."""
     lat = abs(e - e_target) / cfg.lane_width_m
     dv = max(0.0, abs(v - v_target) - cfg.speed_window_mps) / cfg.speed_scale_mps
-    return float(np.hypot(lat, dv))
+    return math.hypot(lat, dv)
 
 
 def reward_terms(
@@ -93,10 +95,9 @@ def reward_terms(
     d_tc: float,
     on_straight: bool,
     lateral_rate: float,
-    ranges: np.ndarray,
-    hits: np.ndarray,
-    reward_rays: np.ndarray,
-    front_mask: np.ndarray,
+    ray_ranges: Sequence[float],
+    ray_hits: Sequence[int],
+    front: Sequence[bool],
     speed: float,
     v_target: float,
     throttle: float,
@@ -105,22 +106,28 @@ def reward_terms(
     violation_sq: float,
     progress: float,
 ) -> dict[str, float]:
-    """The reward terms of one car for one control step (their sum is the reward)."""
+    """The reward terms of one car for one control step (their sum is the reward).
+
+    ``ray_ranges`` and ``ray_hits`` are the ranges and hit classes of the car's *reward* rays
+    (the lidar's ``reward_rays``), ``front`` marks the front ones among them (``front_mask``);
+    plain sequences, as this runs for every car at every control step.
+    """
     t: dict[str, float] = dict.fromkeys(TERMS, 0.0)
     if crossed:
-        t["target"] = cfg.k_target * float(np.exp(-d_tc)) * crossed
+        t["target"] = cfg.k_target * math.exp(-d_tc) * crossed
         t["time"] = -cfg.k_time * checkpoint_dt
     if on_straight and abs(lateral_rate) > cfg.swerve_rate_mps:
         t["swerve"] = -cfg.k_swerve
-    r = ranges[reward_rays]
-    h = hits[reward_rays]
-    close = r <= cfg.h_m
-    t["wall"] = -cfg.k_wall_hit * float(np.count_nonzero(close & (h == HIT_WALL)))
-    opp = close & (h == HIT_OPPONENT)
-    t["opponent"] = -(
-        cfg.k_opp_1 * float(np.count_nonzero(opp))
-        + cfg.k_opp_2 * float(np.count_nonzero(opp & front_mask))
-    )
+    n_wall = n_opp = n_opp_front = 0
+    for r, h, f in zip(ray_ranges, ray_hits, front):
+        if r <= cfg.h_m:
+            if h == HIT_WALL:
+                n_wall += 1
+            elif h == HIT_OPPONENT:
+                n_opp += 1
+                n_opp_front += f
+    t["wall"] = -cfg.k_wall_hit * n_wall
+    t["opponent"] = -(cfg.k_opp_1 * n_opp + cfg.k_opp_2 * n_opp_front)
     brake = speed < v_target - cfg.speed_window_mps and throttle <= 0.0
     t["brake_slip"] = -(cfg.k_brake if brake else 0.0) - cfg.k_slip * (alpha_f**2 + alpha_r**2)
     t["constraint"] = -cfg.k_constraint * min(violation_sq, cfg.violation_cap)

@@ -42,14 +42,15 @@ class RacelineTargets:
         xy = core.track.to_cartesian(cs, self.offsets)
         s_rl, _ = rl.path.to_frenet(xy)
         self.speeds = np.asarray(rl.speed(s_rl), dtype=float).reshape(-1)
+        self._table = np.stack([self.offsets, self.speeds], axis=1)
 
     def reset(self) -> None:
         pass
 
     def update(self, states: np.ndarray) -> np.ndarray:
         race = self.core.race
-        k = np.array([(r.checkpoints_passed + 1) % race.n_checkpoints for r in race.records])
-        return np.stack([self.offsets[k], self.speeds[k]], axis=1)
+        n = race.n_checkpoints
+        return self._table[[(r.checkpoints_passed + 1) % n for r in race.records]]
 
 
 def make_target_provider(config: TargetConfig, core):

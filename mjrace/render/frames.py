@@ -52,12 +52,20 @@ def make_renderer(model, height: int, width: int):
     return renderer
 
 
+def _sync(world) -> None:
+    """Bring the world's visual-only state (wheel spin and steering) up to date."""
+    sync = getattr(world, "sync_visuals", None)
+    if sync is not None:
+        sync()
+
+
 def _car_camera_name(world, car: int, kind: str) -> str:
     return world.camera_names[car][kind] if hasattr(world, "camera_names") else f"car{car}_{kind}"
 
 
 def chase_camera_frame(renderer, world, car: int = 0) -> np.ndarray:
     """An RGB frame ``(H, W, 3)`` from car ``car``'s chase camera."""
+    _sync(world)
     renderer.update_scene(world.data, camera=_car_camera_name(world, car, "chase"))
     return renderer.render()
 
@@ -75,6 +83,7 @@ def tv_camera_frame(renderer, world, car: int, config: CameraConfig | None = Non
     cam.elevation = cfg.tv_elevation_deg
     yaw = float(world.car_states()[car, 2])
     cam.azimuth = np.rad2deg(yaw) + cfg.tv_azimuth_offset_deg
+    _sync(world)
     renderer.update_scene(world.data, camera=cam)
     return renderer.render()
 
@@ -86,6 +95,7 @@ def overhead_frame(renderer, world) -> np.ndarray:
     name = getattr(world, "overhead_camera", None) or "overhead"
     if mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
         name = None  # no track (no overhead camera): the free camera
+    _sync(world)
     renderer.update_scene(world.data, camera=name if name else -1)
     return renderer.render()
 

@@ -77,13 +77,25 @@ class Lidar:
         self.n_cars, self.n_rays = self.site_ids.shape
         self._bodies = np.asarray(world.car_body_ids, dtype=int)
         self._geomgroup = ray_geomgroup()
-        cls = np.zeros(m.ngeom, dtype=np.int8)
+        # hit class by geom id, with one extra last entry so that geom id -1 (no hit) reads NONE
+        cls = np.zeros(m.ngeom + 1, dtype=np.int8)
         cls[np.asarray(world.ray_wall_geom_ids, dtype=int)] = HIT_WALL
         cls[np.asarray(world.chassis_geom_ids, dtype=int)] = HIT_OPPONENT
+        cls[-1] = HIT_NONE
         self._geom_class = cls
-        self._geomid = np.zeros(self.n_rays, dtype=np.int32)
-        self._dist = np.zeros(self.n_rays)
-        self._vec = np.zeros(3 * self.n_rays)
+        # per-car rows of contiguous buffers: mj_multiRay writes car c's rays into row c
+        self._geomid = np.zeros((self.n_cars, self.n_rays), dtype=np.int32)
+        self._dist = np.zeros((self.n_cars, self.n_rays))
+        self._vec = np.zeros((self.n_cars, self.n_rays, 3))
+        self._sid_flat = self.site_ids.ravel()
+        # the sites of all cars are usually one contiguous block: a slice then beats fancy indexing
+        first = int(self._sid_flat[0])
+        if np.array_equal(self._sid_flat, np.arange(first, first + self._sid_flat.size)):
+            self._sid_index: slice | np.ndarray = slice(first, first + self._sid_flat.size)
+        else:
+            self._sid_index = self._sid_flat
+        self._origin_sids = self.site_ids[:, 0].copy()
+        self._body_list = [int(b) for b in self._bodies]
         self.ranges = np.full((self.n_cars, self.n_rays), self.config.range_m)
         self.hits = np.zeros((self.n_cars, self.n_rays), dtype=np.int8)
         # Ray angles in the car frame, from the site frames at the model's reference pose.
@@ -131,27 +143,29 @@ class Lidar:
         """
         m, d = self._model, self._data
         rng_m = self.config.range_m
-        site_xmat = d.site_xmat
-        site_xpos = d.site_xpos
-        vec = self._vec.reshape(self.n_rays, 3)
-        for c in range(self.n_cars):
-            sids = self.site_ids[c]
-            vec[:] = site_xmat[sids][:, [2, 5, 8]]
-            if self._same_origin:
+        # ray directions: the z axes of every lidar site (column 2 of the row-major xmat)
+        self._vec.reshape(-1, 3)[:] = d.site_xmat[self._sid_index, 2::3]
+        if self._same_origin:
+            origins = d.site_xpos[self._origin_sids]
+            for c, body in enumerate(self._body_list):
                 mujoco.mj_multiRay(
-                    m, d, site_xpos[sids[0]], self._vec, self._geomgroup, 1,
-                    int(self._bodies[c]), self._geomid, self._dist, None, self.n_rays, rng_m,
+                    m, d, origins[c], self._vec[c].reshape(-1), self._geomgroup, 1, body,
+                    self._geomid[c], self._dist[c], None, self.n_rays, rng_m,
                 )
-            else:
-                for k, sid in enumerate(sids):
-                    gid = np.zeros(1, dtype=np.int32)
-                    self._dist[k] = mujoco.mj_ray(
-                        m, d, site_xpos[sid], vec[k], self._geomgroup, 1, int(self._bodies[c]), gid
+        else:
+            gid = np.zeros(1, dtype=np.int32)
+            for c, body in enumerate(self._body_list):
+                for k, sid in enumerate(self.site_ids[c]):
+                    self._dist[c, k] = mujoco.mj_ray(
+                        m, d, d.site_xpos[sid], self._vec[c, k], self._geomgroup, 1, body, gid
                     )
-                    self._geomid[k] = gid[0]
-            hit = (self._geomid >= 0) & (self._dist >= 0) & (self._dist <= rng_m)
-            self.ranges[c] = np.where(hit, self._dist, rng_m)
-            self.hits[c] = np.where(hit, self._geom_class[np.maximum(self._geomid, 0)], HIT_NONE)
+                    self._geomid[c, k] = gid[0]
+        # a hit past the range (the cutoff culls by bounding sphere) counts as no hit
+        self._geomid[self._dist > rng_m] = -1
+        miss = self._geomid < 0
+        np.copyto(self.ranges, self._dist)
+        self.ranges[miss] = rng_m
+        np.take(self._geom_class, self._geomid, out=self.hits)
         if self.config.noise_std_m > 0 and rng is not None:
             noise = rng.normal(0.0, self.config.noise_std_m, self.ranges.shape)
             np.clip(self.ranges + noise, 0.0, rng_m, out=self.ranges)

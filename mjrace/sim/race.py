@@ -17,6 +17,7 @@ Every reason a car's episode ends is a string constant of :class:`EndReason`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -279,15 +280,12 @@ class Race:
             rear_end=np.zeros(n, dtype=bool),
             progress_delta=np.zeros(n),
         )
-        xy = states[:, :2].tolist()
-        se = [self.track.project_near(p[0], p[1], r.s) for p, r in zip(xy, self.records)]
-        s = np.array([v[0] for v in se])
-        e = np.array([v[1] for v in se])
-        wl = self.track.width_left(s)
-        wr = self.track.width_right(s)
+        rows = states.tolist()
+        track = self.track
         for i, rec in enumerate(self.records):
-            d = (se[i][0] - rec.s + half) % L - half
-            rec.s, rec.e = se[i]
+            s_i, e_i = track.project_near(rows[i][0], rows[i][1], rec.s)
+            d = (s_i - rec.s + half) % L - half
+            rec.s, rec.e = s_i, e_i
             ev.progress_delta[i] = d
             if rec.done:
                 continue
@@ -314,7 +312,7 @@ class Race:
                         self.finish_order.append(i)
                         rec.position = len(self.finish_order)
             # stuck / wrong way / off track
-            speed = float(np.hypot(states[i, 3], states[i, 4]))
+            speed = math.hypot(rows[i][3], rows[i][4])
             if t > cfg.stuck_grace_s and speed < cfg.stuck_speed_mps:
                 rec.still_time += dt
             else:
@@ -328,8 +326,10 @@ class Race:
                 self._end(rec, EndReason.STUCK)
             elif rec.best_progress - rec.progress > cfg.wrong_way_distance_m:
                 self._end(rec, EndReason.WRONG_WAY)
-            elif e[i] > wl[i] + cfg.off_track_margin_m or -e[i] > wr[i] + cfg.off_track_margin_m:
-                self._end(rec, EndReason.OFF_TRACK)
+            else:
+                wl, wr = track.widths_at(s_i)
+                if e_i > wl + cfg.off_track_margin_m or -e_i > wr + cfg.off_track_margin_m:
+                    self._end(rec, EndReason.OFF_TRACK)
         # collision events (rising edges)
         wall_contact = np.asarray(wall_contact, dtype=bool)
         new_wall = wall_contact & ~self._wall_contact

@@ -21,7 +21,7 @@ import numpy as np
 from mjrace.errors import ConfigError
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, CarLook, CarNames, LidarLayout, add_car
-from mjrace.vehicle.dynamics import model_coeffs, slip_angles
+from mjrace.vehicle.dynamics import model_coeffs
 from mjrace.vehicle.params import CarParams, load_car
 from mjrace.vehicle.tire import check_tire_scale
 
@@ -223,7 +223,7 @@ class World:
         if tg is not None:
             self.wall_geom_ids = np.array([gid(n) for n in tg.wall_left + tg.wall_right], dtype=int)
             self.ray_wall_geom_ids = np.array(
-                [gid(n) for n in (tg.wall_left_visual, tg.wall_right_visual) if gid(n) >= 0],
+                [gid(n) for n in tg.wall_left_visual + tg.wall_right_visual if gid(n) >= 0],
                 dtype=int,
             )
         else:
@@ -234,7 +234,7 @@ class World:
         self._delta_max = np.array([p.delta_max for p in self.cars])
         self._wheel_r = np.array([p.wheel_radius for p in self.cars])
         self._cg = np.array([p.cg_height for p in self.cars])
-        self._warn = [self.data.warning[int(w)] for w in _WARNINGS]
+        self._delta_max_list = self._delta_max.tolist()
         self._qadr_list = self._qadr.tolist()
         self._dadr_list = self._dadr.tolist()
         self._wheel_r_list = self._wheel_r.tolist()
@@ -312,7 +312,7 @@ class World:
         self.diverged = False
         self.diverge_reason = ""
         mujoco.mj_forward(m, d)
-        self._update_wheels()
+        self.sync_visuals()
         return self.car_states()
 
     def car_states(self) -> np.ndarray:
@@ -334,48 +334,60 @@ class World:
             ))  # fmt: skip
         return np.array(rows)
 
-    def slip_angles(self) -> np.ndarray:
-        """``(n_cars, 2)``: front and rear slip angles (rad) at the current state and steering."""
-        states = self.car_states()
-        out = np.empty((self.n_cars, 2))
-        for i, p in enumerate(self.cars):
-            out[i] = slip_angles(states[i], self._forces.inputs[i][1], p)
-        return out
+    def slip_angles(self, states: np.ndarray | None = None) -> np.ndarray:
+        """``(n_cars, 2)``: front and rear slip angles (rad) at the current state and steering.
+
+        ``states`` (from :meth:`car_states` at the current state) saves recomputing them. The
+        definitions are :func:`~mjrace.vehicle.dynamics.slip_angles`' in scalar ``math`` (this
+        runs every control step; numpy costs ~30 us a car on one state).
+        """
+        rows = (self.car_states() if states is None else states).tolist()
+        out = []
+        for (_, _, _, vx, vy, w), p, u in zip(rows, self.cars, self._forces.inputs):
+            safe = max(abs(vx), p.v_kin_min)
+            sd = u[1] if vx >= 0.0 else -u[1]
+            out.append((sd - math.atan((w * p.l_f + vy) / safe), math.atan((w * p.l_r - vy) / safe)))
+        return np.array(out)
 
     # ------------------------------------------------------------------ stepping
-    def step(self, actions: np.ndarray | Sequence) -> None:
+    def step(self, actions: np.ndarray | Sequence, *, validated: bool = False) -> None:
         """Hold ``actions`` ``(n_cars, 2)`` = ``[throttle, steering]`` in [-1, 1] (clipped) for
-        one control step. A diverging simulation sets :attr:`diverged` instead of raising."""
-        a = np.asarray(actions, dtype=float)
-        if a.shape != (self.n_cars, 2):
-            if a.size == 2 * self.n_cars:
-                a = a.reshape(self.n_cars, 2)
-            else:
-                raise ValueError(
-                    f"actions must have shape ({self.n_cars}, 2) = [throttle, steering] per car, "
-                    f"got {a.shape}"
-                )
-        if not np.isfinite(a).all():
-            raise ValueError(f"actions must be finite, got {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
+        one control step. A diverging simulation sets :attr:`diverged` instead of raising.
+
+        ``validated=True`` skips the shape/finiteness checks and the clipping, for callers that
+        already did both (the environments' :class:`~mjrace.envs.core.RaceCore`)."""
+        if validated:
+            a = actions
+        else:
+            a = np.asarray(actions, dtype=float)
+            if a.shape != (self.n_cars, 2):
+                if a.size == 2 * self.n_cars:
+                    a = a.reshape(self.n_cars, 2)
+                else:
+                    raise ValueError(
+                        f"actions must have shape ({self.n_cars}, 2) = [throttle, steering] per "
+                        f"car, got {a.shape}"
+                    )
+            if not np.isfinite(a).all():
+                raise ValueError(f"actions must be finite, got {a.tolist()}")
+            a = np.clip(a, -1.0, 1.0)
         self.last_actions[:] = a
-        d_list = a[:, 0].tolist()
-        s_list = (a[:, 1] * self._delta_max).tolist()
-        for u, dd, ss in zip(self._forces.inputs, d_list, s_list):
+        for u, (dd, ss), dmax in zip(self._forces.inputs, a.tolist(), self._delta_max_list):
             u[0] = dd
-            u[1] = ss
+            u[1] = ss * dmax
         if self.diverged:
             return
-        before = [w.number for w in self._warn]
-        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
-        for w, n0, kind in zip(self._warn, before, _WARNINGS):
-            if w.number != n0:
-                self._diverge(f"MuJoCo warning {kind.name} at t = {self.data.time:.3f} s")
-                break
-        if not self.diverged:
-            qp = self.data.qpos
-            if not (math.isfinite(float(qp.sum())) and math.isfinite(float(self.data.qvel.sum()))):
-                self._diverge(f"non-finite state at t = {self.data.time:.3f} s")
+        d = self.data
+        before = d.warning.number.tolist()
+        mujoco.mj_step(self.model, d, nstep=self.n_substeps)
+        after = d.warning.number.tolist()
+        kind = None
+        if after != before:
+            kind = next((k for k in _WARNINGS if after[k] != before[k]), None)
+        if kind is not None:
+            self._diverge(f"MuJoCo warning {kind.name} at t = {d.time:.3f} s")
+        elif not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
+            self._diverge(f"non-finite state at t = {d.time:.3f} s")
         if self.options.visual_wheels and not self.diverged:
             self._update_wheels()
 
@@ -384,21 +396,32 @@ class World:
         self.diverge_reason = reason
 
     def _update_wheels(self) -> None:
-        """Spin the wheels with vx and turn the front wheels by the steering angle (visual)."""
+        """Advance each car's wheel spin angle by ``vx * control_dt / r`` (every control step;
+        the quaternions are written by :meth:`sync_visuals`, only when something renders)."""
         if not self.options.visual_wheels:
             return
         qp = self.data.qpos.tolist()
         qv = self.data.qvel.tolist()
-        c = WHEEL_BASE_QUAT[0]  # base quaternion (c, c, 0, 0): cylinder axis along body y
-        out: list[float] = []
         for i, (a, b) in enumerate(zip(self._qadr_list, self._dadr_list)):
             qw, qx, qy, qz = qp[a + 3], qp[a + 4], qp[a + 5], qp[a + 6]
             vx = ((1.0 - 2.0 * (qy * qy + qz * qz)) * qv[b] + 2.0 * (qx * qy + qw * qz) * qv[b + 1]
                   + 2.0 * (qx * qz - qw * qy) * qv[b + 2])  # fmt: skip
-            th = (self._wheel_angle_list[i] + vx * self.control_dt / self._wheel_r_list[i]) % (
-                2.0 * math.pi
-            )
-            self._wheel_angle_list[i] = th
+            self._wheel_angle_list[i] = (
+                self._wheel_angle_list[i] + vx * self.control_dt / self._wheel_r_list[i]
+            ) % (2.0 * math.pi)
+
+    def sync_visuals(self) -> None:
+        """Write the wheels' spin and the front wheels' steering into ``model.geom_quat``.
+
+        mjrace's renderers (:mod:`mjrace.render.frames`) call this before drawing; call it
+        yourself before rendering ``model``/``data`` with your own renderer or viewer. Writing
+        the quaternions costs ~10 us, so the step loop only integrates the spin angles.
+        """
+        if not self.options.visual_wheels:
+            return
+        c = WHEEL_BASE_QUAT[0]  # base quaternion (c, c, 0, 0): cylinder axis along body y
+        out: list[float] = []
+        for i, th in enumerate(self._wheel_angle_list):
             cw, sw = math.cos(th / 2.0), math.sin(th / 2.0)
             rw, rx, ry, rz = cw * c, cw * c, sw * c, -sw * c  # spin(th about y) * base
             half = self._forces.inputs[i][1] / 2.0

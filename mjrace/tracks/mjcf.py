@@ -16,8 +16,9 @@ Layout (see :mod:`mjrace.collision` for the bitmasks):
   and each box is extended by ``wall_overlap_m`` past its ends so no gap opens at the vertices.
 * **Visual meshes** (trimesh, ``contype = conaffinity = 0``): ``"road_visual"`` (asphalt ribbon),
   ``"kerb_red"`` / ``"kerb_white"`` (alternating stripes, group ``GROUP_ROAD``) and
-  ``"wall_left_visual"`` / ``"wall_right_visual"`` (group ``GROUP_WALL_RAY``): one mesh per
-  side that lidar rays hit cheaply instead of hundreds of boxes.
+  ``"wall_left_visual_{k}"`` / ``"wall_right_visual_{k}"`` (group ``GROUP_WALL_RAY``): each
+  side's wall as a few meshes about ``wall_ray_mesh_length_m`` long, which lidar rays hit cheaply
+  instead of hundreds of boxes (``mj_multiRay`` skips the pieces beyond the lidar range).
 * **Markers**: ``"start_line"`` at ``s = 0`` and ``"checkpoint_{k}"`` every
   ``checkpoint_spacing_m`` (visual only), two lights and an ``"overhead"`` camera.
 """
@@ -30,7 +31,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import trimesh
 
 from mjrace.collision import (
     GROUND_CONAFFINITY,
@@ -63,6 +63,10 @@ class TrackMjcfConfig:
             them by ``mean width / reference_width_m``.
         max_wall_segments_per_side: cap on boxes per side; if exceeded the lengths are scaled up.
         wall_sample_step_m: spacing of the dense boundary samples the chords are chosen from.
+        wall_ray_mesh_length_m: each side's ray/visual wall mesh is split into pieces about this
+            long (0: one mesh per side). ``mj_multiRay`` culls a geom by its bounding sphere
+            against the lidar range, so short pieces spare every ray the triangles of the far
+            parts of the track; one mesh per side made every ray test every wall triangle.
         road_plane_margin_m: the road plane extends this far beyond the track's bounding box.
         slab_length_m: length of a road slab along the centerline (elevation/banking only).
         slab_thickness_m: thickness of a road slab.
@@ -98,6 +102,7 @@ class TrackMjcfConfig:
     wall_overlap_m: float = 0.05
     reference_width_m: float = 7.0
     max_wall_segments_per_side: int = 800
+    wall_ray_mesh_length_m: float = 20.0
     wall_sample_step_m: float = 0.1
     road_plane_margin_m: float = 20.0
     slab_length_m: float = 2.0
@@ -134,8 +139,8 @@ class TrackGeoms:
         road: collision road geoms (``["road"]`` or slabs ``road_{i}``).
         wall_left: left wall collision boxes, in order of s.
         wall_right: right wall collision boxes, in order of s.
-        wall_left_visual: the left wall ray/visual mesh geom.
-        wall_right_visual: the right wall ray/visual mesh geom.
+        wall_left_visual: the left wall's ray/visual mesh geoms, in order of s.
+        wall_right_visual: the right wall's ray/visual mesh geoms, in order of s.
         road_visual: road, kerb and ground visual geoms.
         start_line: the start/finish line marker.
         checkpoints: checkpoint marker geoms.
@@ -148,8 +153,8 @@ class TrackGeoms:
     road: list[str] = field(default_factory=list)
     wall_left: list[str] = field(default_factory=list)
     wall_right: list[str] = field(default_factory=list)
-    wall_left_visual: str = "wall_left_visual"
-    wall_right_visual: str = "wall_right_visual"
+    wall_left_visual: list[str] = field(default_factory=list)
+    wall_right_visual: list[str] = field(default_factory=list)
     road_visual: list[str] = field(default_factory=list)
     start_line: str = "start_line"
     checkpoints: list[str] = field(default_factory=list)
@@ -274,28 +279,36 @@ def _pieces(p_left: np.ndarray, p_right: np.ndarray, mask: np.ndarray):
     return np.concatenate(verts), np.concatenate(faces)
 
 
-def _wall_mesh(track: Track, s_b: np.ndarray, side: str, cfg: TrackMjcfConfig):
-    """Inner face, top and outer face of one wall over the breakpoints (closed loop)."""
+def _wall_mesh_pieces(track: Track, s_b: np.ndarray, side: str, cfg: TrackMjcfConfig):
+    """Inner face, top and outer face of one wall over the breakpoints, as open strips of about
+    ``wall_ray_mesh_length_m`` each that together close the loop: a list of ``(v, f)``."""
     s = s_b[:-1]
     sign = 1.0 if side == "left" else -1.0
     w = track.width_left(s) if side == "left" else track.width_right(s)
     inner = _surface(track, s, sign * w)
     outer = _surface(track, s, sign * (w + cfg.wall_thickness_m))
     up = np.array([0.0, 0.0, 1.0])
-    rows = [inner - cfg.wall_depth_m * up, inner + cfg.wall_height_m * up,
-            outer + cfg.wall_height_m * up, outer - cfg.wall_depth_m * up]
+    rows = np.stack([inner - cfg.wall_depth_m * up, inner + cfg.wall_height_m * up,
+                     outer + cfg.wall_height_m * up, outer - cfg.wall_depth_m * up], axis=1)
     n = len(s)
-    v = np.stack(rows, axis=1).reshape(-1, 3)  # vertex 4k + r
-    faces = []
-    k = np.arange(n)
-    k1 = (k + 1) % n
-    for r in range(3):
-        a, b, a1, b1 = 4 * k + r, 4 * k + r + 1, 4 * k1 + r, 4 * k1 + r + 1
-        faces += [np.stack([a, b, a1], 1), np.stack([b, b1, a1], 1)]
-    f = np.concatenate(faces)
-    if side == "right":
-        f = f[:, ::-1]
-    return v, f
+    n_pieces = 1
+    if cfg.wall_ray_mesh_length_m > 0:
+        n_pieces = int(np.clip(round(track.length / cfg.wall_ray_mesh_length_m), 1, n))
+    # piece j spans breakpoints starts[j] .. starts[j + 1] (the last one wraps to breakpoint 0)
+    starts = np.unique(np.searchsorted(s, np.arange(n_pieces) * track.length / n_pieces))
+    ends = np.append(starts[1:], n)
+    pieces = []
+    for a, b in zip(starts, ends):
+        idx = np.arange(a, b + 1) % n
+        v = rows[idx].reshape(-1, 3)  # vertex 4k + r for row k of the piece
+        k = np.arange(len(idx) - 1)
+        faces = []
+        for r in range(3):
+            p, q, p1, q1 = 4 * k + r, 4 * k + r + 1, 4 * (k + 1) + r, 4 * (k + 1) + r + 1
+            faces += [np.stack([p, q, p1], 1), np.stack([q, q1, p1], 1)]
+        f = np.concatenate(faces)
+        pieces.append((v, f[:, ::-1] if side == "right" else f))
+    return pieces
 
 
 def _visual_s(track: Track, cfg: TrackMjcfConfig) -> np.ndarray:
@@ -312,6 +325,8 @@ class _MeshSink:
         if self.files is None:
             m = spec.add_mesh(name=name, uservert=v.ravel().tolist(), userface=f.ravel().tolist())
         else:
+            import trimesh  # only for export: importing it costs ~70 MB of RSS in every env process
+
             buf = io.BytesIO()
             trimesh.Trimesh(v, f, process=False).export(buf, file_type="stl")
             fname = f"{name}.stl"
@@ -488,14 +503,16 @@ def add_track_to_spec(
         wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, contype=0,
                     conaffinity=0, group=GROUP_ROAD, material=f"mjrace_kerb_{colour}")
         geoms.road_visual.append(name)
-    # ---- walls: collision boxes and one ray/visual mesh per side
+    # ---- walls: collision boxes and a few ray/visual meshes per side
     for side in ("left", "right"):
         s_b = _add_walls(spec, track, side, cfg, geoms)
-        v, f = _wall_mesh(track, s_b, side, cfg)
-        name = f"wall_{side}_visual"
-        sink.add(spec, name, v, f)
-        wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, contype=0,
-                    conaffinity=0, group=GROUP_WALL_RAY, material="mjrace_wall")
+        names = geoms.wall_left_visual if side == "left" else geoms.wall_right_visual
+        for k, (v, f) in enumerate(_wall_mesh_pieces(track, s_b, side, cfg)):
+            name = f"wall_{side}_visual_{k}"
+            sink.add(spec, name, v, f)
+            wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, contype=0,
+                        conaffinity=0, group=GROUP_WALL_RAY, material="mjrace_wall")
+            names.append(name)
     # ---- markers
     def line(name: str, s: float, rgba: RGBA) -> None:
         wl0, wr0 = float(track.width_left(s)), float(track.width_right(s))

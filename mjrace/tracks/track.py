@@ -19,6 +19,7 @@ positive when the left edge is higher than the right edge).
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -193,6 +194,10 @@ class Track:
         self._w_s = s_pts
         self._wr = wr
         self._wl = wl
+        # plain lists for the scalar width lookup of the control loop (:meth:`widths_at`)
+        self._w_s_list = np.append(s_pts, length).tolist()
+        self._wl_list = np.append(wl, wl[0]).tolist()
+        self._wr_list = np.append(wr, wr[0]).tolist()
         self._z = None if zz is None else _periodic_spline(s_pts, zz, length)
         self._bank = None if bb is None else _periodic_spline(s_pts, bb, length)
         # Dense lookup polyline for nearest-point queries.
@@ -247,6 +252,17 @@ class Track:
     def width_right(self, s: np.ndarray | float) -> np.ndarray:
         """Distance from the centerline to the right boundary at ``s`` (piecewise linear)."""
         return self._periodic_interp(s, self._wr)
+
+    def widths_at(self, s: float) -> tuple[float, float]:
+        """``(width_left, width_right)`` at one arc length (scalar fast path of the same
+        piecewise-linear interpolation as :meth:`width_left` / :meth:`width_right`)."""
+        sp = self._w_s_list
+        s = s % self.length
+        k = min(max(bisect.bisect_right(sp, s) - 1, 0), len(sp) - 2)
+        s0, s1 = sp[k], sp[k + 1]
+        f = (s - s0) / (s1 - s0) if s1 > s0 else 0.0
+        wl, wr = self._wl_list, self._wr_list
+        return wl[k] + f * (wl[k + 1] - wl[k]), wr[k] + f * (wr[k + 1] - wr[k])
 
     def elevation(self, s: np.ndarray | float) -> np.ndarray:
         """Elevation ``z(s)`` in metres (zero on a flat track)."""
