@@ -205,6 +205,8 @@ class RaceCore:
         self.start_sides = np.ones(self.n_cars)
         self.rng = np.random.default_rng()
         self.n_clipped = 0
+        #: ``(n_cars, 6)`` car states after the last reset or step (World.car_states()).
+        self.states = np.zeros((self.n_cars, 6))
         self.set_t_s(config.t_s)
 
     def _make_shields(self) -> list:
@@ -228,7 +230,7 @@ class RaceCore:
         if poses is None:
             poses, self.start_sides = self.race.grid_poses(self.rng)
         self.world.reset(seed=seed, poses=np.asarray(poses, dtype=float))
-        states = self.world.car_states()
+        states = self.states = self.world.car_states()
         self.race.reset(states)
         self._prev_e = np.array([r.e for r in self.race.records])
         self.violation_sq[:] = 0.0
@@ -252,7 +254,7 @@ class RaceCore:
                 f"actions must have shape ({n_cars}, 2) = [throttle, steering] per car, got shape {a.shape}"
             )
         a = a.reshape(n_cars, 2)
-        if not np.all(np.isfinite(a)):
+        if not all(map(math.isfinite, a.ravel().tolist())):  # cheaper than numpy on 2 to 4 values
             raise ValueError(f"actions must be finite, got {a.tolist()}")
         return a
 
@@ -274,24 +276,27 @@ class RaceCore:
     def step(self, actions: Any) -> StepResult:
         """Apply ``actions`` ``(n_cars, 2)``, advance one control step, score every car."""
         a = self.validate_actions(actions, self.n_cars)
-        clipped = np.any(np.abs(a) > 1.0, axis=1)
+        clipped = np.array([abs(u) > 1.0 or abs(v) > 1.0 for u, v in a.tolist()])
         self.n_clipped += int(clipped.sum())
         a = np.clip(a, -1.0, 1.0)
-        done_before = np.array([r.done for r in self.race.records])
+        done_before = [r.done for r in self.race.records]
         # Cars whose race is over coast to a stop.
-        a[done_before] = (-1.0, 0.0)
+        for i, done in enumerate(done_before):
+            if done:
+                a[i] = (-1.0, 0.0)
         if self._shield(a):
             np.clip(a, -1.0, 1.0, out=a)
         self.world.step(a, validated=True)
         n = self.n_cars
         if self.world.diverged:
+            self.states = self.world.car_states()
             self.race.abort(EndReason.SIM_DIVERGED)
             terms = [dict.fromkeys(TERMS, 0.0) for _ in range(n)]
             return StepResult(
                 self.observer.obs.copy(), np.zeros(n), terms, np.ones(n, dtype=bool),
                 np.zeros(n, dtype=bool), clipped,
             )
-        states = self.world.car_states()
+        states = self.states = self.world.car_states()
         wall_contact, car_contact = self._contacts()
         if self._metric is not self.observer:
             self._metric.project(states)

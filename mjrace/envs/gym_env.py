@@ -113,9 +113,8 @@ class RaceEnv(gym.Env):
     def agent_observation(self, index: int) -> AgentObservation:
         """What car ``index`` sees now, in the agent interface's form."""
         core = self.core
-        states = core.world.car_states()
         return AgentObservation(
-            states=states,
+            states=core.states.copy(),
             index=index,
             time=core.race.time,
             s=np.array([r.progress for r in core.race.records]),
