@@ -119,29 +119,35 @@ class Observer:
         records = self.core.race.records
         rows = states.tolist()
         targets = self.target_values.tolist()
+        ref_e, ref_psi = self.ref_e.tolist(), self.ref_psi.tolist()
+        out = []
         for i, (x, y, yaw, vx, vy, om) in enumerate(rows):
-            if self.n_cars > 1:
+            if self.n_cars == 2:
+                j = 1 - i
+            elif self.n_cars > 2:
                 # nearest other car (plain Python: n_cars is small)
                 j = min((k for k in range(self.n_cars) if k != i),
                         key=lambda k: (rows[k][0] - x) ** 2 + (rows[k][1] - y) ** 2)
+            if self.n_cars > 1:
                 dx, dy = rows[j][0] - x, rows[j][1] - y
                 c, s = math.cos(yaw), math.sin(yaw)
                 ox = min(1.0, max(-1.0, (c * dx + s * dy) * inv_opp))
                 oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
             else:
                 ox, oy = 1.0, 0.0
-            e2 = (yaw - self.ref_psi[i] + math.pi) % (2.0 * math.pi) - math.pi
-            obs[i, :9] = (
+            e2 = (yaw - ref_psi[i] + math.pi) % (2.0 * math.pi) - math.pi
+            out.append((
                 vx / oc.v_scale_mps,
                 vy / oc.vy_scale_mps,
                 om / oc.omega_scale,
-                self.ref_e[i] / oc.e_scale_m,
+                ref_e[i] / oc.e_scale_m,
                 e2 / math.pi,
                 ox,
                 oy,
                 (targets[i][0] - records[i].e) / oc.e_scale_m,
                 targets[i][1] / oc.v_scale_mps,
-            )
+            ))  # fmt: skip
+        obs[:, :9] = out
         np.multiply(self.core.lidar.ranges, 1.0 / self.core.config.lidar.range_m, out=obs[:, 9:])
         if not np.isfinite(obs).all():
             np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
