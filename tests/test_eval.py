@@ -304,6 +304,12 @@ def test_tournament_resumes_after_a_kill_and_a_cut_line(tmp_path, monkeypatch):
     # More races per pair: only the new ones are raced.
     s = run_tournament(dataclasses.replace(cfg, races_per_pair=5), tmp_path, progress=False)
     assert [seed for _, seed in calls] == [4] and s["n_races"] == 5
+    # Fewer races per pair: the extra races stay on disk but leave the summary.
+    calls.clear()
+    s = run_tournament(dataclasses.replace(cfg, races_per_pair=2), tmp_path, progress=False)
+    assert calls == [] and s["n_races"] == 2 and s["n_races_on_disk_not_scheduled"] == 3
+    assert sum(row["races"] for row in s["agents"].values()) == 4  # 2 races x 2 cars
+    assert len(tournament._done_ids(log)) == 5
 
 
 def test_tournament_refuses_to_resume_other_settings(tmp_path, monkeypatch):

@@ -209,6 +209,9 @@ def test_recovery_does_nothing_while_driving_or_during_the_start():
     assert all(a is None for a in _run(rec, np.zeros(grace)))  # standing start
     rec = Recovery(RecoveryConfig(enabled=False))
     assert all(a is None for a in _run(rec, np.zeros(500)))
+    rec = Recovery()
+    assert all(a is None for a in _run(rec, np.full(500, -3.0)))  # reversing fast is moving
+    assert rec.count == 0
 
 
 @pytest.mark.parametrize("heading_error, steer", [(0.4, 1.0), (-1.2, -1.0)])

@@ -19,7 +19,7 @@ class RecoveryConfig:
 
     Attributes:
         enabled: use the manoeuvre at all.
-        stuck_speed_mps: below this forward speed the car counts as not moving.
+        stuck_speed_mps: below this speed (forwards or backwards) the car counts as not moving.
         stuck_time_s: ... for this long (once ``grace_s`` of race time has passed) triggers it.
         grace_s: no recovery in the first seconds (standing start).
         reverse_time_s: duration of the reverse manoeuvre.
@@ -57,7 +57,7 @@ class Recovery:
         if time < self._reverse_until:
             steer = 1.0 if heading_error > 0 else -1.0
             return cfg.reverse_throttle, steer
-        if time < cfg.grace_s or vx > cfg.stuck_speed_mps:
+        if time < cfg.grace_s or abs(vx) > cfg.stuck_speed_mps:  # moving either way: not stuck
             self._still_since = None
             return None
         if self._still_since is None:

@@ -111,7 +111,8 @@ def run_tournament(
     if log.exists() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
         with log.open("a") as f:  # a line cut by a kill: the next record starts on its own line
             f.write("\n")
-    todo = [r for r in schedule(cfg) if r["id"] not in done]
+    planned = schedule(cfg)
+    todo = [r for r in planned if r["id"] not in done]
     write_json_atomic(out / "config.json", {
         "agents": list(cfg.agents), "tracks": list(cfg.tracks), "races_per_pair": cfg.races_per_pair,
         "laps": cfg.laps, "car": cfg.car, "seed": cfg.seed,
@@ -138,7 +139,11 @@ def run_tournament(
             bar.set_postfix_str(f"{race['agents'][0]} v {race['agents'][1]}: {result['winner']}")
     if bar is not None:
         bar.close()
-    summary = summarize(list(done.values()), cfg.agents)
+    # Races on disk from a wider earlier schedule (more races per pair, other tracks or
+    # agents) stay in races.jsonl but are not counted: the summary is of this tournament.
+    ids = {r["id"] for r in planned}
+    summary = summarize([rec for rid, rec in done.items() if rid in ids], cfg.agents)
+    summary["n_races_on_disk_not_scheduled"] = len(done) - summary["n_races"]
     write_json_atomic(out / "summary.json", summary)
     tmp = out / "summary.md.tmp"
     tmp.write_text(format_summary(summary))
