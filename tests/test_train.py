@@ -70,6 +70,44 @@ def test_unknown_key_and_bad_env_override(tmp_path: Path) -> None:
         load_method_config(p)
 
 
+def test_extends_merges_over_a_base_and_checks_it(tmp_path: Path) -> None:
+    base = load_method_config("ours")
+    child = tmp_path / "child.yaml"
+    child.write_text("extends: ours\nmethod: mine\nppo: {learning_rate: 1.0e-4}\n"
+                     "env: {race: {laps: 3}}\n")
+    cfg = load_method_config(child)
+    assert cfg.method == "mine" and cfg.ppo.learning_rate == 1.0e-4
+    assert cfg.ppo.n_steps == base.ppo.n_steps  # the rest of the section comes from the base
+    race = cfg.env_config().race
+    assert race.laps == 3 and race.stall_time_s == base.env_config().race.stall_time_s
+    grandchild = tmp_path / "sub" / "g.yaml"
+    grandchild.parent.mkdir()
+    grandchild.write_text("extends: ../child.yaml\nmethod: g\ntraining: {n_envs: 4}\n")
+    g = load_method_config(grandchild)
+    assert g.training.n_envs == 4 and g.ppo.learning_rate == 1.0e-4
+    cases = {
+        "extends: nosuch\nmethod: x\n": "no such method or file",
+        "extends: ours\nppo: {n_steps: 8}\n": "must set its own 'method'",
+        "extends: 3\nmethod: x\n": "'extends' must name",
+        "extends: loop.yaml\nmethod: x\n": "cycle",
+        "extends: ours\nmethod: x\nppo: {n_step: 8}\n": "unknown key 'ppo.n_step'",
+    }
+    for text, message in cases.items():
+        p = tmp_path / "loop.yaml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=message):
+            load_method_config(p)
+
+
+def test_shipped_variants_differ_from_ours_only_where_the_paper_says() -> None:
+    ours = load_method_config("ours").env_config()
+    for name in ("ours-no-cbf", "ours-no-curriculum", "thakkar", "e2e"):
+        env = load_method_config(name).env_config()
+        assert not env.cbf.enabled and env.race.stall_time_s == 0.0
+        assert env.reward == ours.reward and env.lidar == ours.lidar
+        assert env.race.laps == ours.race.laps and env.race.max_time_s == ours.race.max_time_s
+
+
 def test_schedule_values() -> None:
     s = Schedule(True, 500_000, 1_500_000)
     assert s(0) == 0.0 and s(500_000) == 0.0

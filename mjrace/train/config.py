@@ -316,8 +316,40 @@ def parse_method_config(data: Any, source: str) -> MethodConfig:
     return cfg
 
 
+def _read_with_bases(p: Path, chain: tuple[Path, ...]) -> Any:
+    """The YAML mapping of ``p`` with its ``extends:`` base (a shipped method name or a YAML path
+    relative to ``p``) merged underneath, recursively."""
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict) or "extends" not in data:
+        return data
+    base_ref = data.pop("extends")
+    if not isinstance(base_ref, str) or not base_ref:
+        raise ConfigError(f"{p}: 'extends' must name a method or a YAML file, got {base_ref!r}")
+    if "method" not in data:
+        raise ConfigError(f"{p}: a config that extends another must set its own 'method'")
+    if base_ref.endswith((".yaml", ".yml")):
+        base_path = (p.parent / base_ref).resolve()
+    else:
+        base_path = (CONFIG_DIR / f"{base_ref}.yaml").resolve()
+    if not base_path.exists():
+        raise ConfigError(f"{p}: 'extends: {base_ref}': no such method or file ({base_path})")
+    if base_path in chain or base_path == p.resolve():
+        raise ConfigError(f"{p}: 'extends' forms a cycle through {base_path}")
+    base = _read_with_bases(base_path, (*chain, p.resolve()))
+    if not isinstance(base, dict):
+        raise ConfigError(f"{base_path}: the file must hold a mapping")
+    return _merge(base, data)
+
+
 def load_method_config(name_or_path: str | Path, overrides: dict | None = None) -> MethodConfig:
     """The configuration of method ``name_or_path`` (a shipped name or a YAML file path).
+
+    A file may start from another with ``extends: <method or path.yaml>``: the base's mapping,
+    with this file's keys merged over it (nested sections key by key). The merged mapping must
+    still hold every key.
 
     ``overrides``: dotted keys to values (``{"training.n_envs": 2}``), applied before validation.
     """
@@ -329,10 +361,7 @@ def load_method_config(name_or_path: str | Path, overrides: dict | None = None) 
         p = CONFIG_DIR / f"{name_or_path}.yaml"
         if not p.exists():
             raise UnknownNameError(f"unknown method {str(name_or_path)!r}; valid methods: {', '.join(method_names())}")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    data = _read_with_bases(p, ())
     if overrides:
         if not isinstance(data, dict):
             raise ConfigError(f"{p}: the file must hold a mapping")

@@ -1,54 +1,14 @@
-# Thakkar et al. 2022: centerline errors only, min-time MCTS objective, the real tire from the start.
+# Thakkar et al. 2022: centerline errors only, min-time MCTS objective, the real tire from the
+# start. Everything else as in ours.yaml.
+extends: ours
 method: thakkar
 description: "Thakkar et al.: PPO tracking the min-time MCTS plan, no racing line in the observation, no curriculum"
 env:
   observation: {reference: centerline}
-  target: {source: planner, objective: min_time, planner_iterations: 50}
-  cbf: {enabled: false}
-  race: {laps: 2, max_time_s: 40.0, end_on_wall_collision: true}
-  reward: {k_progress: 0.5}   # dense progress shaping (the paper: 0); see docs/training.md
+  target: {objective: min_time}
+  cbf: {enabled: false, shield: {lambda1_0: 0.25, lambda2_0: 0.25}}
+  race: {stall_time_s: 0.0}
 curriculum:
   enabled: false
   tire: false
   cbf: false
-  t_start_frac: 0.25   # paper: 500k of 2M
-  t_end_frac: 0.75     # paper: 1.5M of 2M
-ppo: &ppo
-  learning_rate: 3.0e-4
-  n_steps: 256
-  batch_size: 1024
-  n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  log_std_init: -0.7
-network: {layers: 8, units: 128, activation: tanh}
-training:
-  total_steps: 2000000
-  n_envs: 16
-  tracks: paper16
-  vec_env: subproc
-  seed: 0
-  checkpoint_every: 50000
-  snapshot_every: 100000
-  normalize_obs: true
-  normalize_reward: true
-  clip_obs: 10.0
-  device: cpu
-evaluation:
-  every: 250000
-  tracks: test
-  opponent: mcts-lqr
-  races_per_track: 2
-  laps: 3
-opponents:
-  agents: [pure-pursuit, lqr]
-  follower_weight: 2.0
-  agent_weight: 1.0
-  snapshot_weight: 1.0
-  speed_min: 0.5
-  speed_max: 0.95
-  max_snapshots: 3
