@@ -139,6 +139,34 @@ def test_curriculum_reaches_subprocess_workers() -> None:
         venv.close()
 
 
+def test_solo_fraction_gives_lone_car_workers_and_old_runs_still_load(tmp_path: Path) -> None:
+    from mjrace.train.trainer import make_vec_env
+
+    cfg = load_method_config("ours", {"training.n_envs": 4, "training.vec_env": "dummy",
+                                      "opponents.solo_fraction": 0.5,
+                                      "env.target": {"source": "raceline"}})
+    venv = make_vec_env(cfg, t_s=1.0, seed=0)
+    try:
+        cores = [e.core for e in venv.venv.envs]
+        assert [c.n_cars for c in cores] == [2, 2, 1, 1]
+        obs = venv.reset()
+        assert obs.shape == (4, cores[0].obs_dim)
+        assert np.all(obs[2:, 5] == 1.0) and np.all(obs[2:, 6] == 0.0)  # "opponent far ahead"
+        for _ in range(5):
+            obs, _, _, _ = venv.step(np.tile([0.5, 0.0], (4, 1)))
+        assert np.all(np.isfinite(obs))
+    finally:
+        venv.close()
+    # a run saved before the key existed (no opponents.solo_fraction) loads with 0
+    data = yaml.safe_load((CONFIG_DIR / "ours.yaml").read_text())
+    data["opponents"].pop("solo_fraction", None)
+    p = tmp_path / "old.yaml"
+    p.write_text(yaml.safe_dump(data))
+    assert load_method_config(p).opponents.solo_fraction == 0.0
+    with pytest.raises(ConfigError, match="solo_fraction"):
+        load_method_config("ours", {"opponents.solo_fraction": 1.5})
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     from mjrace.train.trainer import train

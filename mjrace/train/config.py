@@ -147,6 +147,10 @@ class OpponentsConfig:
         speed_min: lowest speed factor of the follower.
         speed_max: highest speed factor of the follower.
         max_snapshots: snapshots kept in the pool.
+        solo_fraction: fraction of the training environments (rounded to whole ones, taken
+            from the end of the list) in which the learner drives alone, as in ``TimeTrial-v0``,
+            so that it also meets the lone-car observation it is evaluated on. Optional (0 when
+            absent), so that runs saved before it existed still resume.
     """
 
     agents: list
@@ -156,6 +160,7 @@ class OpponentsConfig:
     speed_min: float
     speed_max: float
     max_snapshots: int
+    solo_fraction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -255,6 +260,9 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
     for f in fields:
         key = f"{where}.{f.name}" if where else f.name
         if f.name not in data:
+            if f.default is not dataclasses.MISSING:  # a key added later: optional, documented
+                kwargs[f.name] = f.default
+                continue
             raise ConfigError(f"{source}: missing key '{key}'")
         tp = hints[f.name]
         value = data[f.name]
@@ -304,6 +312,8 @@ def _check(cfg: MethodConfig, source: str) -> None:
         raise bad("opponents.agents", "must be a list of agent names")
     if not 0 < o.speed_min <= o.speed_max:
         raise bad("opponents", f"needs 0 < speed_min <= speed_max, got {o.speed_min}, {o.speed_max}")
+    if not 0.0 <= o.solo_fraction <= 1.0:
+        raise bad("opponents.solo_fraction", f"must be in [0, 1], got {o.solo_fraction}")
     if cfg.evaluation.laps < 1 or cfg.evaluation.races_per_track < 1:
         raise bad("evaluation", "laps and races_per_track must be >= 1")
 

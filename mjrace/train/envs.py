@@ -2,7 +2,8 @@
 per-episode statistics for the logs.
 
 :class:`TrainingEnv` wraps one :class:`~mjrace.envs.gym_env.RaceEnv` (car 0 learns; car 1 is a
-:class:`~mjrace.train.opponents.PoolOpponent`). Its methods are what the trainer calls in every
+:class:`~mjrace.train.opponents.PoolOpponent`), or with ``solo=True`` a one-car
+:class:`~mjrace.envs.gym_env.TimeTrialEnv`. Its methods are what the trainer calls in every
 worker through ``VecEnv.env_method``: :meth:`set_curriculum`, :meth:`get_curriculum`,
 :meth:`set_snapshots`. At the end of an episode ``info["episode_stats"]`` holds the sum of every
 reward term, the mean CBF interference, the lap times and the end reason.
@@ -21,12 +22,16 @@ from mjrace.envs.reward import TERMS
 class TrainingEnv(gym.Wrapper):
     """A training environment of a method (see the module docstring)."""
 
-    def __init__(self, method, track: str, t_s: float) -> None:
-        from mjrace.envs.gym_env import RaceEnv
+    def __init__(self, method, track: str, t_s: float, solo: bool = False) -> None:
+        from mjrace.envs.gym_env import RaceEnv, TimeTrialEnv
         from mjrace.train.opponents import PoolOpponent
 
         self.opponent = PoolOpponent(method.pool_config())
-        env = RaceEnv(opponent=self.opponent, config=method.env_config(track=track, t_s=float(t_s)))
+        self.solo = solo
+        if solo:  # alone on the track (the observation keeps the head-to-head layout)
+            env = TimeTrialEnv(config=method.env_config(track=track, t_s=float(t_s), n_cars=1))
+        else:
+            env = RaceEnv(opponent=self.opponent, config=method.env_config(track=track, t_s=float(t_s)))
         super().__init__(env)
         self.track_name = track
         self._sums = dict.fromkeys(TERMS, 0.0)
@@ -79,7 +84,7 @@ class TrainingEnv(gym.Wrapper):
                 "laps": int(info.get("lap", 0)),
                 "progress_m": float(info.get("progress_m", 0.0)),
                 "end_reason": info.get("end_reason"),
-                "opponent": self.opponent.current_name,
+                "opponent": "none" if self.solo else self.opponent.current_name,
                 "track": self.track_name,
                 "t_s": float(self.core.world.t_s),
                 "raceline_lap_s": float(getattr(self.core.raceline, "lap_time", np.nan)),

@@ -28,14 +28,14 @@ from mjrace.train.config import MethodConfig, load_method_config
 from mjrace.train.policy_agent import CheckpointError
 
 
-def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int):
+def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int, solo: bool = False):
     def thunk():
         import torch
 
         torch.set_num_threads(1)
         from mjrace.train.envs import TrainingEnv
 
-        env = TrainingEnv(cfg, track, t_s)
+        env = TrainingEnv(cfg, track, t_s, solo=solo)
         env.reset(seed=seed)
         return env
 
@@ -43,13 +43,16 @@ def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int):
 
 
 def make_vec_env(cfg: MethodConfig, t_s: float, seed: int):
-    """The ``n_envs`` training environments (tracks cycle through the training set)."""
+    """The ``n_envs`` training environments (tracks cycle through the training set; the last
+    ``round(opponents.solo_fraction * n_envs)`` of them have no opponent)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     from mjrace.tracks.registry import track_names
 
     tracks = track_names(cfg.training.tracks)
-    fns = [_make_env(cfg, tracks[i % len(tracks)], t_s, seed + i) for i in range(cfg.training.n_envs)]
+    n = cfg.training.n_envs
+    n_solo = round(cfg.opponents.solo_fraction * n)
+    fns = [_make_env(cfg, tracks[i % len(tracks)], t_s, seed + i, solo=i >= n - n_solo) for i in range(n)]
     if cfg.training.vec_env == "subproc" and cfg.training.n_envs > 1:
         method = "fork" if "fork" in mp.get_all_start_methods() else None
         venv = SubprocVecEnv(fns, start_method=method)
