@@ -313,3 +313,26 @@ def test_shipped_policy_drives_forward(method: str) -> None:
         core.step(a[None])
     assert core.race.records[0].progress > 15.0, core.race.records[0].progress
     core.close()
+
+
+def test_a_policy_file_races_by_its_path(tmp_path: Path, capsys) -> None:
+    """`mjrace race --agents FILE.zip,...` races a policy file that is not registered (a run's
+    policy.zip), and a missing file is an unknown agent (exit 2)."""
+    import shutil
+
+    from mjrace.cli import main
+    from mjrace.control.agent import is_agent, make_agent
+    from mjrace.train.policy_agent import POLICY_DIR
+
+    pol = tmp_path / "my_run_policy.zip"
+    shutil.copyfile(POLICY_DIR / "e2e.zip", pol)
+    assert is_agent(str(pol)) and not is_agent(str(tmp_path / "none.zip"))
+    assert make_agent(str(pol)).meta["method"] == "e2e"
+    out = tmp_path / "race.json"
+    assert main(["race", "--agents", f"{pol},pure-pursuit", "--track", "test-1", "--laps", "1",
+                 "--json", str(out), "--no-progress"]) == 0
+    result = json.loads(out.read_text())
+    assert [c["agent"] for c in result["cars"]] == [str(pol), "pure-pursuit"]
+    assert result["cars"][0]["progress_m"] > 20.0
+    assert main(["race", "--agents", f"{tmp_path / 'none.zip'},lqr", "--no-progress"]) == 2
+    assert "policy .zip" in capsys.readouterr().err

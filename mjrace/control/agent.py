@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjrace.errors import UnknownNameError
 
@@ -136,14 +137,33 @@ def agent_descriptions() -> dict[str, str]:
     return dict(sorted(_DESCRIPTIONS.items()))
 
 
-def make_agent(name: str, **kwargs: Any) -> Agent:
-    """Build the agent registered as ``name``; an unknown name lists the valid ones."""
+def is_policy_file(name: str) -> bool:
+    """True when ``name`` is the path of an existing policy zip (a training run's ``policy.zip``
+    or a checkpoint exported the same way), which :func:`make_agent` accepts as an agent."""
+    import os
+
+    return name.endswith(".zip") and os.path.isfile(name)
+
+
+def is_agent(name: str) -> bool:
+    """True for a registered agent name or a policy file path."""
     _load_builtin_agents()
+    return name in _REGISTRY or is_policy_file(name)
+
+
+def make_agent(name: str, **kwargs: Any) -> Agent:
+    """Build the agent registered as ``name``, or the PPO policy in the zip file ``name``; an
+    unknown name lists the valid ones."""
+    _load_builtin_agents()
+    if name not in _REGISTRY and is_policy_file(name):
+        from mjrace.train.policy_agent import PolicyAgent
+
+        return PolicyAgent.from_file(name, name=name)
     if name not in _REGISTRY:
         raise UnknownNameError(f"unknown agent {name!r}; valid agents: {', '.join(sorted(_REGISTRY))}")
     return _REGISTRY[name](**kwargs)
 
 
-def clip_action(action: np.ndarray) -> np.ndarray:
+def clip_action(action: ArrayLike) -> np.ndarray:
     """An action as a float ``(2,)`` array clipped to ``[-1, 1]``."""
     return np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)

@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scale", type=float, default=1.0, help="scale factor of a track file")
     p.add_argument("--car", default="h2h", help="vehicle parameter set (default: h2h)")
     p.add_argument("--agents", type=_agents, default=("mcts-lqr", "lqr"),
-                   help="comma-separated agent names, car 0 first (default: mcts-lqr,lqr)")
+                   help="comma-separated agent names or policy .zip files (e.g. runs/ours/policy.zip), "
+                   "car 0 first (default: mcts-lqr,lqr)")
     p.add_argument("--laps", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--video", default=None, help="write an mp4 of the race here")
@@ -42,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "come to OUT/races.jsonl and summarised in OUT/summary.md. Re-running with the same OUT "
         "resumes.",
     )
-    t.add_argument("--agents", type=_agents, default=("mcts-lqr", "lqr", "pure-pursuit"))
+    t.add_argument("--agents", type=_agents, default=("mcts-lqr", "lqr", "pure-pursuit"),
+                   help="comma-separated agent names or policy .zip files")
     t.add_argument("--tracks", type=_agents, default=("test-0", "test-1"),
                    help="comma-separated tracks (default: test-0,test-1)")
     t.add_argument("--races", type=int, default=20, help="races per pair and track (default 20)")
@@ -55,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _race(args: argparse.Namespace) -> int:
-    from mjrace.control.agent import agent_names
+    from mjrace.control.agent import agent_names, is_agent
     from mjrace.envs import assets
     from mjrace.eval.race_runner import (
         RaceSetup,
@@ -66,10 +68,10 @@ def _race(args: argparse.Namespace) -> int:
         write_json_atomic,
     )
 
-    valid = agent_names()
-    unknown = [a for a in args.agents if a not in valid]
+    unknown = [a for a in args.agents if not is_agent(a)]
     if unknown:
-        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: {', '.join(valid)}")
+        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: "
+                               f"{', '.join(agent_names())}, or a policy .zip file")
     if args.laps < 1:
         raise MjraceError(f"--laps must be >= 1, got {args.laps}")
     assets.car(args.car)  # fail early on an unknown car
@@ -101,14 +103,14 @@ def _race(args: argparse.Namespace) -> int:
 
 
 def _tournament(args: argparse.Namespace) -> int:
-    from mjrace.control.agent import agent_names
+    from mjrace.control.agent import agent_names, is_agent
     from mjrace.envs import assets
     from mjrace.eval.tournament import TournamentConfig, format_summary, run_tournament
 
-    valid = agent_names()
-    unknown = [a for a in args.agents if a not in valid]
+    unknown = [a for a in args.agents if not is_agent(a)]
     if unknown:
-        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: {', '.join(valid)}")
+        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: "
+                               f"{', '.join(agent_names())}, or a policy .zip file")
     if len(args.agents) < 2:
         raise MjraceError("a tournament needs at least two agents")
     if args.races < 1 or args.laps < 1:
