@@ -189,6 +189,7 @@ class CBFShield:
         self._delta_max = float(self.car_params.delta_max)
         half_l = 0.5 * float(self.car_params.length)
         half_w = 0.5 * float(self.car_params.width)
+        self._corners: tuple[tuple[float, float], ...]
         if cfg.footprint == "corners":
             self._corners = (
                 (half_l, half_w),

@@ -538,11 +538,12 @@ class Game:
             step = self.segment_length / (0.5 * (v + nxt))
             self._rl_cum = np.concatenate([[0.0], np.cumsum(step)]).tolist()
         K = self.K
-        lap_t = self._rl_cum[K]
+        rl_cum = self._rl_cum
+        lap_t = rl_cum[K]
 
         def cum(k: int) -> float:
             lap, kk = divmod(int(k), K)
-            return lap * lap_t + self._rl_cum[kk]
+            return lap * lap_t + rl_cum[kk]
 
         return cum(k_to) - cum(k_from)
 

@@ -21,6 +21,7 @@ from mjrace.control.offset_path import (
     raceline_speeds,
     smoothstep_deviation,
 )
+from mjrace.control.planner import HighLevelPlanner
 from mjrace.control.planner_targets import build_planner, planner_target
 
 
@@ -61,9 +62,9 @@ class HierarchicalAgent:
     def __init__(self, config: HierarchicalConfig | None = None, **overrides) -> None:
         self.config = dataclasses.replace(config or HierarchicalConfig(), **overrides)
         self.tracker = make_agent(self.config.low_level)
-        self.planner = None
-        self._s = None
-        self._progress = None
+        self.planner: HighLevelPlanner | None = None
+        self._s: np.ndarray | None = None
+        self._progress: np.ndarray | None = None
 
     def reset(self, context: AgentContext, seed: int | None = None) -> None:
         cfg = self.config
@@ -93,9 +94,9 @@ class HierarchicalAgent:
         self._raceline_path = OffsetPath.from_raceline(track, context.car, raceline, self._path_cfg)
         self._base_speed = raceline_speeds(track, raceline, self._grid, self._base)
         self._path = self._raceline_path
-        self._plan_id = None
+        self._plan_id: tuple[int, bool] | None = None
         self._merged = False
-        self._ramp_end = None
+        self._ramp_end: float | None = None
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -104,6 +105,7 @@ class HierarchicalAgent:
             s0, _ = self.track.to_frenet(states[:, :2])
             self._s = np.asarray(s0, dtype=float).reshape(n)
             self._progress = np.array([self.track.progress_delta(v, 0.0) for v in self._s])
+        assert self._progress is not None  # set together with self._s
         e = np.zeros(n)
         L = self.track.length
         for i in range(n):
@@ -115,6 +117,7 @@ class HierarchicalAgent:
     def act(self, observation: AgentObservation) -> np.ndarray:
         states = observation.states
         e, progress = self._frenet(states, observation.s)
+        assert self.planner is not None and self._s is not None  # set by reset and _frenet
         i = observation.index
         gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
         near = bool(gaps) and min(gaps) < self.config.rival_range_m
@@ -145,6 +148,7 @@ class HierarchicalAgent:
 
     def _back_to_line(self, plan) -> OffsetPath:
         """No rival near: blend whatever deviation is left back to the racing line."""
+        assert self.planner is not None  # only called from act, after reset
         g = self.planner.game
         L = self.track.length
         s_root = float(g.S(plan.root_k))
@@ -164,6 +168,7 @@ class HierarchicalAgent:
     def _plan_path(self, plan) -> OffsetPath:
         """The plan as a path: the racing line, moved to the planned lane at each planned
         checkpoint whose lane is not the one the racing line crosses (C1 blends in between)."""
+        assert self.planner is not None  # only called from act, after reset
         g = self.planner.game
         L = self.track.length
         self._ramp_end = None

@@ -33,6 +33,7 @@ from mjrace.control.agent import AgentContext, AgentObservation, clip_action, re
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
+    ReferenceErrors,
     ReferencePath,
     SpeedController,
     SpeedControllerConfig,
@@ -198,7 +199,7 @@ class LQRAgent:
         self.ref: ReferencePath | None = None
         self._gains: GainSchedule | None = None
         self._lane: float | None = None
-        self.last_errors = None
+        self.last_errors: ReferenceErrors | None = None
 
     def reset(self, context: AgentContext, seed: int | None = None) -> None:
         car = context.car
@@ -225,6 +226,7 @@ class LQRAgent:
         moves at ``lane_rate`` m/s at most: into a lane it starts from where the car is, and back
         to the racing line it ramps to the line's offset before handing over to it.
         """
+        assert self.ref is not None  # only called from act, after reset
         if target is None:
             e_t, v_t = math.nan, math.nan
         else:

@@ -149,6 +149,8 @@ def search(match: Match, config: MCTSConfig | None = None) -> SearchResult:
     hi = [-math.inf, -math.inf]
     best_r = -math.inf
     best_final = None
+    final: tuple | None
+    node: _Node | None
     # Seed the best-seen plan with the deterministic greedy lines of both objectives.
     if root.mover >= 0:
         for order in OBJECTIVES:
@@ -176,7 +178,7 @@ def search(match: Match, config: MCTSConfig | None = None) -> SearchResult:
             span = h_p - l_p
             inv = 1.0 / span if span > 1e-12 else 0.0
             bonus = c * sqrt(log(node.n))
-            best = None
+            best: _Node | None = None
             best_u = -math.inf
             for ch in node.children:
                 q = (ch.w0 if pm == 0 else ch.w1) / ch.n
@@ -184,6 +186,7 @@ def search(match: Match, config: MCTSConfig | None = None) -> SearchResult:
                 if u > best_u:
                     best_u = u
                     best = ch
+            assert best is not None  # a decision node has visited children with finite scores
             node = best
         # Expansion.
         if node.mover >= 0:

@@ -21,6 +21,7 @@ from mjrace.control.agent import AgentContext, AgentObservation, clip_action, re
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
+    ReferenceErrors,
     ReferencePath,
     SpeedController,
     SpeedControllerConfig,
@@ -80,7 +81,7 @@ class PurePursuitAgent:
                 raise ConfigError(f"PurePursuitAgent: {exc}") from exc
         self.config = cfg
         self.ref: ReferencePath | None = None
-        self.last_errors = None
+        self.last_errors: ReferenceErrors | None = None
 
     def reset(self, context: AgentContext, seed: int | None = None) -> None:
         self.car = context.car

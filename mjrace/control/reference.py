@@ -300,6 +300,7 @@ class ReferencePath:
         self._lane_speed_cfg = lane_speed or LANE_SPEED
         self._n_lane_offsets = lane_offsets
         self._lane_profiles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._profile: tuple[np.ndarray, np.ndarray] | None
         if raceline is not None:
             self.path = raceline.path
             self._speed_fn = raceline.speed
@@ -320,6 +321,7 @@ class ReferencePath:
         """Profile speed at arc length ``s_path`` of the followed path (periodic)."""
         if self._speed_fn is not None:
             return float(np.asarray(self._speed_fn(self.path.wrap(s_path))).reshape(()))
+        assert self._profile is not None  # set whenever there is no raceline speed function
         s, v = self._profile
         return float(np.interp(s_path % self.path.length, s, v, period=self.path.length))
 

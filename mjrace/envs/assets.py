@@ -7,6 +7,7 @@ Sixteen environments in one process (a ``DummyVecEnv``) on the same track share 
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 
 @lru_cache(maxsize=64)
@@ -25,7 +26,7 @@ def car(name_or_path: str):
     return load_car(name_or_path)
 
 
-_RACELINES: dict[tuple, object] = {}
+_RACELINES: dict[tuple, tuple[Any, Any]] = {}
 
 
 def raceline(track_obj, car_params, width: float | None = None):

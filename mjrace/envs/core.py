@@ -287,8 +287,8 @@ class RaceCore:
         a = np.clip(a, -1.0, 1.0)
         done_before = [r.done for r in self.race.records]
         # Cars whose race is over coast to a stop.
-        for i, done in enumerate(done_before):
-            if done:
+        for i, was_done in enumerate(done_before):
+            if was_done:
                 a[i] = (-1.0, 0.0)
         if self._shield(a):
             np.clip(a, -1.0, 1.0, out=a)

@@ -128,6 +128,7 @@ class RaceEnv(gym.Env):
 
     def _opponent_action(self) -> np.ndarray:
         opp = self._opponent
+        assert opp is not None  # only called when there is an opponent
         ob = self.agent_observation(1)
         if hasattr(opp, "act"):
             return np.asarray(opp.act(ob), dtype=float)

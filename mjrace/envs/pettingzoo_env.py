@@ -7,7 +7,7 @@ Each agent has the observation, action and reward of the single-agent environmen
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -42,7 +42,7 @@ class RaceParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is None:
-            seed = int(np.random.SeedSequence().entropy % (2**31 - 1))
+            seed = int(cast(int, np.random.SeedSequence().entropy) % (2**31 - 1))
         poses = None if options is None else options.get("poses")
         obs = self.core.reset(seed=seed, poses=poses)
         self.agents = list(self.possible_agents)

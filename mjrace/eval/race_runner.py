@@ -120,7 +120,7 @@ class _LaneCounter:
         max_k = np.zeros(len(s))
         np.maximum.at(max_k, seg, kappa)
         self.straight = np.roll(max_k, -1) < straight_kappa
-        self.last_lane = [None] * core.n_cars
+        self.last_lane: list[int | None] = [None] * core.n_cars
         self.count = np.zeros(core.n_cars, dtype=int)
 
     def lane(self, k: int, e: float) -> int:

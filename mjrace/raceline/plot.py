@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjrace.tracks.track import Track
 
@@ -30,7 +33,8 @@ def plot_raceline(track: Track, line, path: str | Path, dpi: int = 120) -> Path:
     ax0.plot(c[:, 0], c[:, 1], "--", color="0.6", lw=0.6, label="centerline")
     pts = np.vstack([line.xy, line.xy[:1]])
     segs = np.stack([pts[:-1], pts[1:]], axis=1)
-    lc = LineCollection(segs, cmap="viridis", linewidths=1.8)
+    # An (N, 2, 2) array is a valid segment list; the matplotlib stub only names sequences.
+    lc = LineCollection(cast(Sequence[ArrayLike], segs), cmap="viridis", linewidths=1.8)
     lc.set_array(line.vx)
     ax0.add_collection(lc)
     fig.colorbar(lc, ax=ax0, label="speed (m/s)", shrink=0.8)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import mujoco
 import numpy as np
@@ -357,7 +358,7 @@ class World:
         ``validated=True`` skips the shape/finiteness checks and the clipping, for callers that
         already did both (the environments' :class:`~mjrace.envs.core.RaceCore`)."""
         if validated:
-            a = actions
+            a = cast(np.ndarray, actions)  # validated callers pass the (n_cars, 2) array
         else:
             a = np.asarray(actions, dtype=float)
             if a.shape != (self.n_cars, 2):

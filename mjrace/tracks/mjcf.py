@@ -31,6 +31,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjrace.collision import (
     GROUND_CONAFFINITY,
@@ -178,7 +179,7 @@ class TrackGeoms:
 
 
 # ---------------------------------------------------------------------- geometry helpers
-def _surface(track: Track, s: np.ndarray, e: np.ndarray) -> np.ndarray:
+def _surface(track: Track, s: np.ndarray, e: ArrayLike) -> np.ndarray:
     """3-D road surface points ``(..., 3)`` at Frenet ``(s, e)`` (xy exact to the widths)."""
     s = np.asarray(s, dtype=float)
     e = np.broadcast_to(np.asarray(e, dtype=float), s.shape)
@@ -224,8 +225,13 @@ def _chords(sigma: np.ndarray, theta: np.ndarray, lmax: float, tol: float) -> np
     return np.asarray(idx, dtype=int)
 
 
-def wall_segments(track: Track, side: str, cfg: TrackMjcfConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Breakpoints of one wall: ``(s_break (k+1,), boundary points (k+1, 2))``, closed."""
+def wall_segments(
+    track: Track, side: str, cfg: TrackMjcfConfig
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Breakpoints of one wall: ``(s_break (k+1,), boundary points (k+1, 2))``, closed.
+
+    A third item holds the dense samples the breakpoints index: ``(s, points, idx)``.
+    """
     scale = _width_scale(track, cfg)
     step = max(cfg.wall_sample_step_m, track.length / 200000)
     s = np.append(track.sample(step), track.length)
@@ -245,7 +251,7 @@ def wall_segments(track: Track, side: str, cfg: TrackMjcfConfig) -> tuple[np.nda
             break
         lmax *= 1.3
         tol *= 1.6
-    return s[idx], b[idx], (s, b, idx)  # type: ignore[return-value]
+    return s[idx], b[idx], (s, b, idx)
 
 
 # ---------------------------------------------------------------------- meshes

@@ -76,7 +76,7 @@ def track_names(group: str | None = None) -> list[str]:
     return [n for n, sp in SPECS.items() if sp.group == group]
 
 
-def training_seeds() -> set[tuple[int, str, str]]:
+def training_seeds() -> set[tuple[int, str, str | None]]:
     """``(seed, direction, turns)`` triples used by training groups."""
     return {(sp.seed, sp.direction, sp.turns) for sp in SPECS.values()
             if sp.group == "paper16" and sp.seed is not None}

@@ -19,12 +19,16 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from mjrace.envs.reward import TERMS
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from tqdm import tqdm
 
 
 def write_text_atomic(path: Path, text: str) -> None:
@@ -64,7 +68,8 @@ class StatsCallback(BaseCallback):
         self.rows = [r for r in read_csv(self.path) if int(r["steps"]) <= resume_steps]
         self.curriculum = curriculum
         self._episodes: list[dict] = []
-        self._t_start = self._t_end = None
+        self._t_start: float | None = None
+        self._t_end: float | None = None
         self.collect_s = self.train_s = 0.0
 
     def _on_rollout_start(self) -> None:
@@ -83,10 +88,11 @@ class StatsCallback(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         now = time.perf_counter()
+        assert self._t_start is not None  # set by _on_rollout_start
         self.collect_s = now - self._t_start
         self._t_end = now
         eps, self._episodes = self._episodes, []
-        n_samples = self.model.n_steps * self.model.n_envs
+        n_samples = cast("OnPolicyAlgorithm", self.model).n_steps * self.model.n_envs
         row: dict[str, Any] = {
             "steps": self.num_timesteps, "episodes": len(eps), "t_s": self.curriculum.t_s,
             "collect_s": round(self.collect_s, 3), "train_s": round(self.train_s, 3),
@@ -156,7 +162,9 @@ class CheckpointCallback(BaseCallback):
         from mjrace.train.policy_agent import export_policy
 
         t = self.model.num_timesteps
-        p = export_policy(self.model, self.model.get_vec_normalize_env().obs_rms,
+        vn = self.model.get_vec_normalize_env()
+        assert vn is not None  # training always wraps its envs in VecNormalize
+        p = export_policy(self.model, vn.obs_rms,
                           self.cfg, self.out / "snapshots" / f"snap_{t:09d}.zip")
         snaps = self.state.setdefault("snapshots", [])
         snaps.append(str(p))
@@ -174,8 +182,9 @@ class CheckpointCallback(BaseCallback):
         self.model.save(tmp)
         os.replace(tmp, model_p)
         vn = self.model.get_vec_normalize_env()
+        assert vn is not None  # training always wraps its envs in VecNormalize
         tmpn = norm_p.with_name(norm_p.name + ".tmp")
-        vn.save(tmpn)
+        vn.save(cast(str, tmpn))  # SB3 annotates str; it opens any path
         os.replace(tmpn, norm_p)
         export_policy(self.model, vn.obs_rms, self.cfg, self.out / "policy.zip")
         self.state.update(last_checkpoint=t, steps=t, model=model_p.name, vecnorm=norm_p.name)
@@ -249,7 +258,9 @@ class EvalCallback(BaseCallback):
 
         ev = self.cfg.evaluation
         model = self.model
-        obs_rms = model.get_vec_normalize_env().obs_rms.copy()
+        vn = model.get_vec_normalize_env()
+        assert vn is not None  # training always wraps its envs in VecNormalize
+        obs_rms = vn.obs_rms.copy()
         rows = evaluation_races(
             lambda: PolicyAgent.from_model(model, obs_rms, self.cfg), ev.opponent, self.tracks,
             ev.races_per_track, ev.laps, steps=self.num_timesteps, t_s=self.curriculum.t_s,
@@ -268,7 +279,7 @@ class ProgressBarCallback(BaseCallback):
     def __init__(self, total: int, initial: int) -> None:
         super().__init__()
         self.total, self.initial = total, initial
-        self.bar = None
+        self.bar: tqdm | None = None
 
     def _on_training_start(self) -> None:
         from tqdm import tqdm
@@ -276,8 +287,10 @@ class ProgressBarCallback(BaseCallback):
         self.bar = tqdm(total=self.total, initial=self.initial, unit="step", desc="train", dynamic_ncols=True)
 
     def _on_step(self) -> bool:
+        assert self.bar is not None  # set by _on_training_start
         self.bar.update(self.model.num_timesteps - self.bar.n)
         return True
 
     def _on_training_end(self) -> None:
+        assert self.bar is not None  # set by _on_training_start
         self.bar.close()

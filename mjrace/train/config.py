@@ -267,7 +267,7 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
         tp = hints[f.name]
         value = data[f.name]
         if dataclasses.is_dataclass(tp):
-            value = _build(tp, value, key, source)
+            value = _build(typing.cast(type, tp), value, key, source)  # a type hint: a class
         elif not _type_ok(value, tp):
             raise ConfigError(
                 f"{source}: key '{key}' must be {_type_name(tp)}, got {type(value).__name__} {value!r}"

@@ -28,6 +28,7 @@ class TrainingEnv(gym.Wrapper):
 
         self.opponent = PoolOpponent(method.pool_config())
         self.solo = solo
+        env: RaceEnv
         if solo:  # alone on the track (the observation keeps the head-to-head layout)
             env = TimeTrialEnv(config=method.env_config(track=track, t_s=float(t_s), n_cars=1))
         else:

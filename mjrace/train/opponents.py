@@ -55,7 +55,7 @@ class RacelineFollower:
         self.speed = context.raceline.speed
         self.wheelbase = float(context.car.l_f + context.car.l_r)
         self.delta_max = float(context.car.delta_max)
-        self.s = None
+        self.s: float | None = None
 
     def act(self, observation: AgentObservation) -> np.ndarray:
         cfg = self.config

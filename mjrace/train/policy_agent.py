@@ -17,12 +17,17 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, register_agent
 from mjrace.errors import MjraceError
+
+if TYPE_CHECKING:
+    import torch
+
+    from mjrace.envs.core import Observer
 
 POLICY_DIR = Path(__file__).resolve().parents[2] / "assets" / "policies"
 FORMAT = "mjrace-policy-1"
@@ -86,7 +91,9 @@ class _Actor:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         with self.torch.no_grad():
             t = self.torch.as_tensor(obs, dtype=self.torch.float32).reshape(1, -1)
-            latent = self.policy.mlp_extractor.forward_actor(self.policy.extract_features(t, self.policy.pi_features_extractor))
+            # One features extractor given: SB3 returns a single tensor (its stub says maybe a pair).
+            features = cast("torch.Tensor", self.policy.extract_features(t, self.policy.pi_features_extractor))
+            latent = self.policy.mlp_extractor.forward_actor(features)
             return self.policy.action_net(latent).numpy().reshape(-1)
 
 
@@ -128,7 +135,7 @@ class PolicyAgent:
         self.mean = None if mean is None else np.asarray(mean, dtype=np.float32)
         self.std = None if var is None else np.sqrt(np.asarray(var, dtype=np.float32) + meta.get("epsilon", 1e-8))
         self.clip = float(meta["clip_obs"])
-        self.observer = None
+        self.observer: Observer | None = None
         self.index = 0
 
     @classmethod
@@ -178,6 +185,7 @@ class PolicyAgent:
 
     def observe(self, observation: AgentObservation) -> np.ndarray:
         """The normalised observation vector this policy was trained on."""
+        assert self.observer is not None  # set by reset
         obs = self.observer.update(observation.states)[self.index].astype(np.float32)
         if self.mean is not None:
             obs = np.clip((obs - self.mean) / self.std, -self.clip, self.clip)

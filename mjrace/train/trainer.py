@@ -55,7 +55,7 @@ def make_vec_env(cfg: MethodConfig, t_s: float, seed: int):
     fns = [_make_env(cfg, tracks[i % len(tracks)], t_s, seed + i, solo=i >= n - n_solo) for i in range(n)]
     if cfg.training.vec_env == "subproc" and cfg.training.n_envs > 1:
         method = "fork" if "fork" in mp.get_all_start_methods() else None
-        venv = SubprocVecEnv(fns, start_method=method)
+        venv: SubprocVecEnv | DummyVecEnv = SubprocVecEnv(fns, start_method=method)
     else:
         venv = DummyVecEnv(fns)
     venv.seed(seed)
