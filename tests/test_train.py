@@ -336,3 +336,34 @@ def test_a_policy_file_races_by_its_path(tmp_path: Path, capsys) -> None:
     assert result["cars"][0]["progress_m"] > 20.0
     assert main(["race", "--agents", f"{tmp_path / 'none.zip'},lqr", "--no-progress"]) == 2
     assert "policy .zip" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_policy_agent_backs_out_when_stuck_unless_disabled(enabled: bool) -> None:
+    """A policy that stands still (actor -> zeros) gets the shared reverse-out manoeuvre after
+    the grace and stuck times; with recovery disabled the bare policy's action is returned."""
+    from mjrace.control.agent import AgentContext, AgentObservation
+    from mjrace.control.recovery import RecoveryConfig
+    from mjrace.envs.config import make_config
+    from mjrace.envs.core import RaceCore
+    from mjrace.train.policy_agent import POLICY_DIR, PolicyAgent, read_policy_file
+
+    meta, _ = read_policy_file(POLICY_DIR / "e2e.zip")
+    rc = RecoveryConfig(enabled=enabled)
+    agent = PolicyAgent(lambda obs: np.zeros(2), meta, name="still", recovery=rc)
+    core = RaceCore(make_config(None, track="test-1", n_cars=1))
+    core.reset(seed=0)
+    agent.reset(AgentContext(track=core.track, car=core.car, index=0, raceline=core.raceline,
+                             extras={"core": core}))
+    actions = []
+    for _ in range(int((rc.grace_s + rc.stuck_time_s) / core.dt) + 10):
+        a = agent.act(AgentObservation(states=core.world.car_states(), index=0, time=core.race.time))
+        actions.append(a)
+        core.step(a[None])
+    reversing = [a for a in actions if a[0] == rc.reverse_throttle and abs(a[1]) == 1.0]
+    if enabled:
+        assert reversing and agent.recovery.count == 1
+        assert np.all(np.asarray(actions[: int(rc.grace_s / core.dt)]) == 0.0)  # the policy first
+    else:
+        assert not reversing and all(np.all(a == 0.0) for a in actions)
+    core.close()

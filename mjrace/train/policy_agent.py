@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import os
 import zipfile
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, register_agent
+from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.errors import MjraceError
 
 if TYPE_CHECKING:
@@ -125,12 +127,20 @@ class PolicyAgent:
         actor: callable normalised observation -> action in ``[-1, 1]``.
         meta: the policy file's metadata (method, env overrides, normalisation statistics).
         name: agent name.
+        recovery: the scripted reverse-out manoeuvre that the classical agents use too
+            (:class:`~mjrace.control.recovery.Recovery`: after ``stuck_time_s`` nearly still,
+            reverse with the steering that turns the car back to the driving direction). Training
+            episodes end at a wall hit or a stall, so a policy never learned to back out of a
+            wall; in a race the car would sit there. ``RecoveryConfig(enabled=False)``: the bare
+            policy. Default: enabled.
     """
 
-    def __init__(self, actor, meta: dict, name: str | None = None) -> None:
+    def __init__(self, actor, meta: dict, name: str | None = None,
+                 recovery: RecoveryConfig | None = None) -> None:
         self.actor = actor
         self.meta = meta
         self.name = name or meta.get("method", "policy")
+        self.recovery = Recovery(recovery if recovery is not None else RecoveryConfig())
         mean, var = meta.get("obs_mean"), meta.get("obs_var")
         self.mean = None if mean is None else np.asarray(mean, dtype=np.float32)
         self.std = None if var is None else np.sqrt(np.asarray(var, dtype=np.float32) + meta.get("epsilon", 1e-8))
@@ -139,13 +149,14 @@ class PolicyAgent:
         self.index = 0
 
     @classmethod
-    def from_file(cls, path: str | os.PathLike, name: str | None = None) -> PolicyAgent:
+    def from_file(cls, path: str | os.PathLike, name: str | None = None,
+                  recovery: RecoveryConfig | None = None) -> PolicyAgent:
         meta, state = read_policy_file(path)
         try:
             actor = _Actor(meta, state)
         except (ValueError, RuntimeError, TypeError) as exc:
             raise CheckpointError(f"policy file {str(path)!r}: weights do not fit the network: {exc}") from None
-        return cls(actor, meta, name)
+        return cls(actor, meta, name, recovery=recovery)
 
     @classmethod
     def from_model(cls, model, obs_rms, method_cfg, name: str = "training") -> PolicyAgent:
@@ -182,6 +193,7 @@ class PolicyAgent:
         obs_cfg, target_cfg = self._observation_configs(context.index)
         self.observer = Observer(core, obs_cfg, target_cfg)
         self.observer.reset(core.world.car_states())
+        self.recovery.reset()
 
     def observe(self, observation: AgentObservation) -> np.ndarray:
         """The normalised observation vector this policy was trained on."""
@@ -192,12 +204,20 @@ class PolicyAgent:
         return obs
 
     def act(self, observation: AgentObservation) -> np.ndarray:
-        return np.clip(np.asarray(self.actor(self.observe(observation)), dtype=float).reshape(2), -1.0, 1.0)
+        obs = self.observe(observation)
+        assert self.observer is not None  # set by reset
+        st = observation.ego
+        e2 = (float(st[2]) - float(self.observer.ref_psi[self.index]) + math.pi) % (2.0 * math.pi) - math.pi
+        backing = self.recovery.action(observation.time, float(st[3]), e2)
+        if backing is not None:
+            return np.clip(np.asarray(backing, dtype=float), -1.0, 1.0)
+        return np.clip(np.asarray(self.actor(obs), dtype=float).reshape(2), -1.0, 1.0)
 
 
 def _factory(method: str):
-    def make(path: str | None = None, **_: Any) -> PolicyAgent:
-        return PolicyAgent.from_file(path or POLICY_DIR / f"{method}.zip", name=method)
+    def make(path: str | None = None, recovery: bool = True, **_: Any) -> PolicyAgent:
+        rc = RecoveryConfig(enabled=bool(recovery))
+        return PolicyAgent.from_file(path or POLICY_DIR / f"{method}.zip", name=method, recovery=rc)
 
     make.__doc__ = f"Trained PPO policy of the '{method}' method (assets/policies/{method}.zip)."
     return make
