@@ -33,6 +33,7 @@ from mjrace.control.agent import AgentContext, AgentObservation, clip_action, re
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
+    FrontSlipLimit,
     ReferenceErrors,
     ReferencePath,
     SpeedController,
@@ -208,10 +209,8 @@ class LQRAgent:
         self.ref = ReferencePath(context.track, car, context.raceline, self.config.fallback_speed)
         self._gains = GainSchedule(car, self.config, self.dt)
         self.speed = SpeedController(car, self.config.speed, self.dt)
-        from mjrace.vehicle.tire import curriculum_tire, peak_slip
-
-        bf, cf_, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, self.config.tire_t_s)
-        self._alpha_peak = self.config.slip_limit * peak_slip(bf, cf_)
+        self._slip = FrontSlipLimit(car, self.config.slip_limit, self.config.slip_limit_min_speed,
+                                    self.config.tire_t_s)
         self._r_min = float(car.turning_radius)
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
@@ -279,9 +278,7 @@ class LQRAgent:
         K, d_per_k, e2_per_k = self._gains.at(max(vx, 0.0))
         x = np.array([err.e1, err.e1_dot, err.e2 - e2_per_k * err.kappa, err.e2_dot])
         delta = d_per_k * err.kappa - float(K @ x)
-        if self.config.slip_limit > 0 and vx > self.config.slip_limit_min_speed:
-            beta_f = math.atan((float(st[4]) + float(self.car.l_f) * float(st[5])) / vx)
-            delta = min(max(delta, beta_f - self._alpha_peak), beta_f + self._alpha_peak)
+        delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         steer = delta / float(self.car.delta_max)
         v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
         throttle = self.speed.throttle(vx, v_ref)

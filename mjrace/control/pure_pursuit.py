@@ -21,6 +21,7 @@ from mjrace.control.agent import AgentContext, AgentObservation, clip_action, re
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
+    FrontSlipLimit,
     ReferenceErrors,
     ReferencePath,
     SpeedController,
@@ -42,6 +43,12 @@ class PurePursuitConfig:
             cuts corners, so it is below 1 by default).
         fallback_speed: speed profile used without a racing line.
         recovery: the reverse manoeuvre that frees the car after a crash.
+        slip_limit: the steering may ask the front tire for at most this multiple of its peak
+            slip angle (:class:`~mjrace.control.reference.FrontSlipLimit`; 0: no limit). Pure
+            pursuit knows nothing of tire slip: without it, the full-lock corrections at speed
+            spun the car on ``test-0`` from the grid (first lap 38.7 s, 16 wall contacts; with
+            it 14.6 s, 3 contacts; from the centerline 11.46 s, no contact, either way).
+        slip_limit_min_speed: below this speed (m/s) the slip limit does not apply.
     """
 
     lookahead_gain: float = 0.12
@@ -53,8 +60,12 @@ class PurePursuitConfig:
     )
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    slip_limit: float = 1.0
+    slip_limit_min_speed: float = 5.0
 
     def __post_init__(self) -> None:
+        if self.slip_limit < 0:
+            raise ConfigError(f"PurePursuitConfig.slip_limit must be >= 0, got {self.slip_limit}")
         if not 0 < self.lookahead_min <= self.lookahead_max:
             raise ConfigError(
                 "PurePursuitConfig: need 0 < lookahead_min <= lookahead_max, got "
@@ -91,6 +102,7 @@ class PurePursuitAgent:
         )
         self.speed = SpeedController(self.car, self.config.speed, self.dt)
         self.recovery = Recovery(self.config.recovery)
+        self._slip = FrontSlipLimit(self.car, self.config.slip_limit, self.config.slip_limit_min_speed)
 
     def act(self, observation: AgentObservation) -> np.ndarray:
         if self.ref is None:
@@ -128,6 +140,7 @@ class PurePursuitAgent:
         dist = max(math.hypot(dx, dy), 1e-6)
         wheelbase = float(self.car.l_f) + float(self.car.l_r)
         delta = math.atan2(2.0 * wheelbase * math.sin(alpha), dist)
+        delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
         throttle = self.speed.throttle(vx, v_ref)
         return clip_action([throttle, delta / float(self.car.delta_max)])

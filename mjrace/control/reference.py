@@ -505,3 +505,32 @@ class SpeedController:
             lim = cfg.integral_limit / cfg.ki
             self.integral = min(max(self.integral, -lim), lim)
         return float(np.clip(ff + cfg.kp * err + cfg.ki * self.integral, -1.0, 1.0))
+
+
+class FrontSlipLimit:
+    """Clamps a steering angle so that the front tire's slip angle stays within ``factor`` times
+    the slip of its force peak (eq. 2's magic formula at ``tire_t_s``).
+
+    Steering past the peak buys no lateral force, only yaw excitation that spins the car at
+    speed; below ``min_speed`` (m/s) no limit applies (slip angles are ill-defined there). With
+    the body slip at the front axle ``beta_f = atan((v_y + l_f omega) / v_x)``, the front slip is
+    ``delta - beta_f``, so the allowed steering is ``beta_f +- factor * alpha_peak``.
+    """
+
+    def __init__(self, car, factor: float, min_speed: float, tire_t_s: float = 1.0) -> None:
+        from mjrace.vehicle.tire import curriculum_tire, peak_slip
+
+        if factor < 0:
+            raise ConfigError(f"slip limit factor must be >= 0, got {factor}")
+        bf, cf, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, tire_t_s)
+        self.alpha = factor * peak_slip(bf, cf)
+        self.enabled = factor > 0
+        self.min_speed = float(min_speed)
+        self.l_f = float(car.l_f)
+
+    def clamp(self, delta: float, vx: float, vy: float, omega: float) -> float:
+        """``delta`` (rad) limited as above."""
+        if not self.enabled or vx <= self.min_speed:
+            return delta
+        beta_f = math.atan((vy + self.l_f * omega) / vx)
+        return min(max(delta, beta_f - self.alpha), beta_f + self.alpha)
