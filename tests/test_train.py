@@ -292,7 +292,8 @@ def test_cli_exits_2_on_bad_input(tmp_path: Path, capsys) -> None:
     assert main(["train", "--method", "ours", "--set", "ppo.nope=1", "--out", str(tmp_path / "w")]) == 2
 
 
-@pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum"])
+@pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum",
+                                    "ours-2m", "ours-no-curriculum-2m"])
 def test_shipped_policy_drives_forward(method: str) -> None:
     """Each shipped policy loads by its agent name, matches its method's observation, and drives:
     from the grid of a held-out test track it makes progress in 3 s of race time."""
@@ -301,7 +302,9 @@ def test_shipped_policy_drives_forward(method: str) -> None:
     from mjrace.envs.core import RaceCore
 
     agent = make_agent(method)
-    assert agent.meta["method"] == method and agent.meta["num_timesteps"] >= 500_000
+    assert agent.meta["method"] == method.removesuffix("-2m") and agent.meta["num_timesteps"] >= 500_000
+    if method.endswith("-2m"):
+        assert agent.meta["num_timesteps"] >= 2_000_000
     core = RaceCore(make_config(None, track="test-1", n_cars=1))
     core.reset(seed=0)
     agent.reset(AgentContext(track=core.track, car=core.car, index=0, raceline=core.raceline,
