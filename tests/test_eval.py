@@ -371,3 +371,18 @@ def test_lane_changes_are_illegal_only_on_straights_with_a_rival_near():
     nowhere_straight.update(1, 3, 0.0, rival_near=True)
     nowhere_straight.update(1, 4, 2.5, rival_near=True)   # in a corner: legal
     assert nowhere_straight.count[1] == 0
+
+
+def test_race_start_side_can_be_fixed():
+    from mjrace.errors import MjraceError
+    from mjrace.eval.race_runner import RaceSetup, run_race
+
+    for side in ("left", "right"):
+        for seed in (0, 1):
+            res = run_race(RaceSetup(track="oval", agents=("pure-pursuit", "pure-pursuit"), laps=1,
+                                     seed=seed, start_side=side, time_limit_factor=0.2,
+                                     time_limit_extra_s=0.5), progress=False)
+            sides = [c["start_side"] for c in res["cars"]]
+            assert sides == [side, "right" if side == "left" else "left"]
+    with pytest.raises(MjraceError, match="start_side"):
+        run_race(RaceSetup(track="oval", agents=("lqr",), start_side="middle"), progress=False)

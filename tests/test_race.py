@@ -78,6 +78,18 @@ def test_grid_side_is_random_with_equal_chance(oval):
     assert 160 < lefts < 240
 
 
+def test_grid_side_can_be_fixed(oval):
+    race = Race(oval, 2, RaceConfig(grid_offset_m=1.5, random_start_side=True))
+    for side in (1.0, -1.0):
+        for seed in range(20):  # whatever the draw
+            poses, sides = race.grid_poses(np.random.default_rng(seed), car0_side=side)
+            assert sides.tolist() == [side, -side]
+            _, e = oval.to_frenet(poses[:, :2])
+            assert e[0] == pytest.approx(1.5 * side, abs=1e-6)
+    with pytest.raises(ConfigError, match="car0_side"):
+        race.grid_poses(car0_side=0.5)
+
+
 def test_grid_cars_side_by_side_same_longitudinal_position(oval):
     race = Race(oval, 2, RaceConfig(grid_offset_m=1.5, random_start_side=False))
     poses, _ = race.grid_poses()

@@ -370,3 +370,13 @@ def test_policy_agent_backs_out_when_stuck_unless_disabled(enabled: bool) -> Non
     else:
         assert not reversing and all(np.all(a == 0.0) for a in actions)
     core.close()
+
+
+def test_training_evaluation_races_cover_both_start_sides() -> None:
+    from mjrace.control.agent import make_agent
+    from mjrace.train.callbacks import EVAL_FIELDS, evaluation_races
+
+    rows = evaluation_races(lambda: make_agent("pure-pursuit"), "pure-pursuit", ["oval"],
+                            races_per_track=2, laps=1, steps=7)
+    assert [r["ego_start_side"] for r in rows] == ["left", "right"]
+    assert all(set(r) == set(EVAL_FIELDS) and r["steps"] == 7 for r in rows)

@@ -229,12 +229,16 @@ class RaceCore:
         ]
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | None = None, poses: np.ndarray | None = None) -> np.ndarray:
-        """Start a new race; returns the observations ``(n_cars, obs_dim)``."""
+    def reset(self, seed: int | None = None, poses: np.ndarray | None = None,
+              car0_side: float | None = None) -> np.ndarray:
+        """Start a new race; returns the observations ``(n_cars, obs_dim)``.
+
+        ``poses`` overrides the grid; ``car0_side`` (+1 left, -1 right) fixes car 0's grid slot
+        instead of drawing it from the seed."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         if poses is None:
-            poses, self.start_sides = self.race.grid_poses(self.rng)
+            poses, self.start_sides = self.race.grid_poses(self.rng, car0_side)
         self.world.reset(seed=seed, poses=np.asarray(poses, dtype=float))
         states = self.states = self.world.car_states()
         self.race.reset(states)

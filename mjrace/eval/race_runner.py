@@ -41,6 +41,8 @@ class RaceSetup:
         agents: agent names, one per car (car 0 first).
         laps: laps to race.
         seed: seed of the start sides and of every random choice.
+        start_side: ``"left"`` or ``"right"``: car 0's grid slot, instead of drawing it from
+            the seed (``None``).
         time_limit_factor: the race is stopped after this many times the racing line's lap time
             per lap (plus ``time_limit_extra_s``), so that a broken agent cannot hang a
             tournament.
@@ -59,6 +61,7 @@ class RaceSetup:
     agents: tuple[str, ...] = ("mcts-lqr", "lqr")
     laps: int = 3
     seed: int = 0
+    start_side: str | None = None
     time_limit_factor: float = 3.0
     time_limit_extra_s: float = 20.0
     n_lanes: int = 5
@@ -147,6 +150,8 @@ def run_race(
     The dict holds ``track``, ``car``, ``laps``, ``seed``, ``winner`` (agent name or None),
     ``start_sides`` and ``cars`` (one entry per car with :data:`RESULT_KEYS` and more).
     """
+    if setup.start_side not in (None, "left", "right"):
+        raise MjraceError(f"RaceSetup.start_side must be 'left', 'right' or None, got {setup.start_side!r}")
     if video is not None:
         video = check_video_path(video)
     agents = [make_agent(name) for name in setup.agents]
@@ -159,7 +164,8 @@ def run_race(
     import dataclasses
 
     core.race.config = dataclasses.replace(cfg.race, laps=setup.laps, max_time_s=max_time)
-    core.reset(seed=setup.seed)
+    core.reset(seed=setup.seed, car0_side=None if setup.start_side is None
+               else (1.0 if setup.start_side == "left" else -1.0))
     for i, agent in enumerate(agents):
         agent.reset(
             AgentContext(

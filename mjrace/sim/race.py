@@ -197,17 +197,24 @@ class Race:
         self.reset()
 
     # ---------------------------------------------------------------- grid
-    def grid_poses(self, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def grid_poses(
+        self, rng: np.random.Generator | None = None, car0_side: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Start poses ``(n_cars, 4)`` = ``(x, y, yaw, vx)`` and the slot side of each car.
 
         Cars stand side by side at the same longitudinal position; with two cars, car 0 takes the
-        left or the right slot with equal chance (from ``rng``) when ``random_start_side``.
-        Extra cars line up in further rows 2 car lengths behind. Returns ``(poses, sides)`` with
-        ``sides[i]`` = +1 (left) or -1 (right).
+        left or the right slot with equal chance (from ``rng``) when ``random_start_side``, or
+        the slot ``car0_side`` (+1 left, -1 right) when given (an evaluation that must cover both
+        sides). Extra cars line up in further rows 2 car lengths behind. Returns
+        ``(poses, sides)`` with ``sides[i]`` = +1 (left) or -1 (right).
         """
         cfg = self.config
         sides = np.array([1.0 if i % 2 == 0 else -1.0 for i in range(self.n_cars)])
-        if cfg.random_start_side and rng is not None and rng.random() < 0.5:
+        if car0_side is not None:
+            if car0_side not in (1.0, -1.0):
+                raise ConfigError(f"car0_side must be +1 (left) or -1 (right), got {car0_side!r}")
+            sides = sides * float(car0_side)
+        elif cfg.random_start_side and rng is not None and rng.random() < 0.5:
             sides = -sides
         poses = np.zeros((self.n_cars, 4))
         for i in range(self.n_cars):

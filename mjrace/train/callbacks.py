@@ -211,7 +211,11 @@ def evaluation_races(agent_factory, opponent: str, tracks: list[str], races_per_
     rows = []
     for track in tracks:
         for k in range(races_per_track):
-            res = run_race(RaceSetup(track=track, agents=(name, opponent), laps=laps, seed=k), progress=False)
+            # car 0 alternates between the grid's left and right slots (seeds alone drew
+            # "left" for both of the default 2 races per track)
+            side = "left" if k % 2 == 0 else "right"
+            res = run_race(RaceSetup(track=track, agents=(name, opponent), laps=laps, seed=k,
+                                     start_side=side), progress=False)
             ego, opp = res["cars"][0], res["cars"][1]
             rl = res["raceline_lap_time_s"]
             rows.append({
