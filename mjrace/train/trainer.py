@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import multiprocessing as mp
 import pickle
@@ -146,6 +147,13 @@ def train(
     )
     from mjrace.train.curriculum import CurriculumCallback, Schedule
     from mjrace.train.policies import TanhMeanPolicy, policy_kwargs
+
+    # Load now what the periodic evaluation races use (the environments' core, the agents, the
+    # race runner), so that a run never mixes versions of the code: imported lazily at the first
+    # evaluation, a file edited after the start met older modules already loaded (an
+    # evaluation then crashed with a signature mismatch).
+    for module in ("mjrace.envs.core", "mjrace.eval.race_runner", "mjrace.train.policy_agent"):
+        importlib.import_module(module)
 
     cfg = load_method_config(method, overrides)
     total = int(steps if steps is not None else cfg.training.total_steps)
