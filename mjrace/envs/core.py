@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from mjrace.control.reference import wrap_angle
 from mjrace.envs.config import EnvConfig
 from mjrace.envs.reward import TERMS, checkpoint_distance, reward_terms
 from mjrace.sim.lidar import Lidar
@@ -135,7 +136,7 @@ class Observer:
                 oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
             else:
                 ox, oy = 1.0, 0.0
-            e2 = (yaw - ref_psi[i] + math.pi) % (2.0 * math.pi) - math.pi
+            e2 = wrap_angle(yaw - ref_psi[i])
             out.append((
                 vx / oc.v_scale_mps,
                 vy / oc.vy_scale_mps,
@@ -199,12 +200,13 @@ class RaceCore:
         self.shields = self._make_shields()
         # Geom lookups for contact classification (cached once).
         ngeom = self.model.ngeom
-        self._geom_car = np.full(ngeom, -1, dtype=int)
-        self._geom_car[np.asarray(self.world.chassis_geom_ids, dtype=int)] = np.arange(self.n_cars)
-        self._geom_wall = np.zeros(ngeom, dtype=bool)
-        self._geom_wall[np.asarray(self.world.wall_geom_ids, dtype=int)] = True
-        self._geom_car_list = self._geom_car.tolist()
-        self._geom_wall_list = self._geom_wall.tolist()
+        # as plain lists: _contacts indexes them with Python ints every control step
+        self._geom_car_list = [-1] * ngeom
+        for i, g in enumerate(self.world.chassis_geom_ids):
+            self._geom_car_list[int(g)] = i
+        self._geom_wall_list = [False] * ngeom
+        for g in self.world.wall_geom_ids:
+            self._geom_wall_list[int(g)] = True
         self._prev_e = np.zeros(self.n_cars)
         self.violation_sq = np.zeros(self.n_cars)
         self.interference = np.zeros(self.n_cars)

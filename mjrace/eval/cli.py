@@ -56,8 +56,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.set_defaults(func=_tournament)
 
 
-def _race(args: argparse.Namespace) -> int:
+def _check_agents(agents) -> None:
+    """UnknownNameError naming every agent that is neither registered nor a policy file."""
     from mjrace.control.agent import agent_names, is_agent
+
+    unknown = [a for a in agents if not is_agent(a)]
+    if unknown:
+        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: "
+                               f"{', '.join(agent_names())}, or a policy .zip file")
+
+
+def _race(args: argparse.Namespace) -> int:
     from mjrace.envs import assets
     from mjrace.eval.race_runner import (
         RaceSetup,
@@ -68,10 +77,7 @@ def _race(args: argparse.Namespace) -> int:
         write_json_atomic,
     )
 
-    unknown = [a for a in args.agents if not is_agent(a)]
-    if unknown:
-        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: "
-                               f"{', '.join(agent_names())}, or a policy .zip file")
+    _check_agents(args.agents)
     if args.laps < 1:
         raise MjraceError(f"--laps must be >= 1, got {args.laps}")
     assets.car(args.car)  # fail early on an unknown car
@@ -103,14 +109,10 @@ def _race(args: argparse.Namespace) -> int:
 
 
 def _tournament(args: argparse.Namespace) -> int:
-    from mjrace.control.agent import agent_names, is_agent
     from mjrace.envs import assets
     from mjrace.eval.tournament import TournamentConfig, format_summary, run_tournament
 
-    unknown = [a for a in args.agents if not is_agent(a)]
-    if unknown:
-        raise UnknownNameError(f"unknown agent(s) {unknown}; valid agents: "
-                               f"{', '.join(agent_names())}, or a policy .zip file")
+    _check_agents(args.agents)
     if len(args.agents) < 2:
         raise MjraceError("a tournament needs at least two agents")
     if args.races < 1 or args.laps < 1:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import math
 import os
 import zipfile
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, register_agent
 from mjrace.control.recovery import Recovery, RecoveryConfig
+from mjrace.control.reference import wrap_angle
 from mjrace.errors import MjraceError
 
 if TYPE_CHECKING:
@@ -207,7 +207,7 @@ class PolicyAgent:
         obs = self.observe(observation)
         assert self.observer is not None  # set by reset
         st = observation.ego
-        e2 = (float(st[2]) - float(self.observer.ref_psi[self.index]) + math.pi) % (2.0 * math.pi) - math.pi
+        e2 = wrap_angle(float(st[2]) - float(self.observer.ref_psi[self.index]))
         backing = self.recovery.action(observation.time, float(st[3]), e2)
         if backing is not None:
             return np.clip(np.asarray(backing, dtype=float), -1.0, 1.0)

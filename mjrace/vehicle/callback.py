@@ -46,8 +46,8 @@ class TireForces:
     """
 
     __slots__ = ("data", "body_ids", "dof_adr", "coeffs", "inputs", "_lo", "_hi",
-                 "_rows", "_read_v", "_read_x", "_write_f", "_buf_v", "_buf_x", "_buf_f",
-                 "_off_v", "_off_x", "_off_f", "__weakref__")  # fmt: skip
+                 "_rows", "_dofs", "_read_x", "_buf_v", "_buf_x", "_buf_f", "_off_dof", "_off_x",
+                 "__weakref__")  # fmt: skip
 
     def __init__(
         self,
@@ -73,21 +73,19 @@ class TireForces:
         self._rows = [(9 * (b - first), a - self._lo) for b, a in zip(self.body_ids, self.dof_adr)]
         nv = self._hi - self._lo
         item = data.qvel.itemsize
-        self._read_v = struct.Struct(f"{nv}d")
+        self._dofs = struct.Struct(f"{nv}d")  # the cars' block of qvel, and of qfrc_applied
         self._read_x = struct.Struct(f"{9 * (last - first + 1)}d")
-        self._write_f = struct.Struct(f"{nv}d")
         self._buf_v = memoryview(data.qvel).cast("B")
         self._buf_x = memoryview(data.xmat).cast("B")
         self._buf_f = memoryview(data.qfrc_applied).cast("B")
-        self._off_v = self._lo * item
+        self._off_dof = self._lo * item
         self._off_x = 9 * first * item
-        self._off_f = self._lo * item
 
     def __call__(self) -> None:
         # Inside mj_step the callback runs after the position and velocity stages, so xmat
         # (body orientation) is that of the current qpos.
         xm = self._read_x.unpack_from(self._buf_x, self._off_x)
-        qv = self._read_v.unpack_from(self._buf_v, self._off_v)
+        qv = self._dofs.unpack_from(self._buf_v, self._off_dof)
         out: list[float] = []
         for (r, b), c, u in zip(self._rows, self.coeffs, self.inputs):
             # body x and y axes in the world frame: columns 0 and 1 of the row-major xmat
@@ -97,7 +95,7 @@ class TireForces:
             vy = eyx * v0 + eyy * v1 + eyz * v2
             fx, fy, mz = body_forces(c, vx, vy, qv[b + 5], u[0], u[1])
             out += (fx * exx + fy * eyx, fx * exy + fy * eyy, fx * exz + fy * eyz, 0.0, 0.0, mz)
-        self._write_f.pack_into(self._buf_f, self._off_f, *out)
+        self._dofs.pack_into(self._buf_f, self._off_dof, *out)
 
 
 def _dispatch(model: mujoco.MjModel, data: mujoco.MjData) -> None:
