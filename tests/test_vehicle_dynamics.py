@@ -120,3 +120,36 @@ def test_accelerations_is_cheap(h2h) -> None:
         dyn.accelerations(s, u, h2h)
     per_call = (time.perf_counter() - t0) / 2000
     assert per_call < 100e-6  # a few microseconds normally; generous on a shared machine
+
+
+def test_speed_limiter_caps_top_speed_and_leaves_braking(h2h) -> None:
+    import dataclasses
+
+    p = h2h
+    assert p.v_limit == pytest.approx(21.0) and p.v_limit - p.v_limit_band == pytest.approx(p.v_max)
+    free = dataclasses.replace(p, v_limit=0.0)  # eq. 2 as printed: no top speed below 60 m/s
+
+    def straight(params, d, v0, n=1500, dt=0.005):
+        s = np.array([0.0, 0.0, 0.0, v0, 0.0, 0.0])
+        for _ in range(n):
+            s = dyn.step(s, [d, 0.0], params, dt)
+        return s[3]
+
+    assert straight(free, 1.0, 15.0) > 40.0
+    top = straight(p, 1.0, 15.0)
+    assert p.v_max < top <= p.v_limit + 1e-6  # full drive up to v_max, none at v_limit
+    assert straight(p, -1.0, -15.0) >= -p.v_limit - 1e-6  # reversing is limited too
+    # below the band the drive force is eq. 2's; braking above the limit is eq. 2's
+    for vx, d in ((10.0, 1.0), (p.v_max, 1.0), (25.0, -1.0), (-25.0, 1.0)):
+        x = np.array([0.0, 0.0, 0.0, vx, 0.0, 0.0])
+        assert dyn.derivatives(x, [d, 0.0], p)[3] == pytest.approx(dyn.derivatives(x, [d, 0.0], free)[3])
+    x = np.array([0.0, 0.0, 0.0, 25.0, 0.0, 0.0])
+    assert dyn.derivatives(x, [1.0, 0.0], p)[3] == pytest.approx(0.0)  # no drive above the limit
+    x[3] = p.v_limit - 0.5 * p.v_limit_band  # half way through the band: half the drive
+    half = dyn.derivatives(x, [1.0, 0.0], p)[3]
+    assert half == pytest.approx(0.5 * dyn.derivatives(x, [1.0, 0.0], free)[3])
+    # the vectorised model applies the same limiter
+    states = np.zeros((4, 6))
+    states[:, 3] = [10.0, 20.5, 25.0, -20.5]
+    batch = dyn.derivatives(states, [1.0, 0.0], p)
+    assert np.allclose(batch, [dyn.derivatives(s, [1.0, 0.0], p) for s in states])

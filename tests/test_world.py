@@ -290,3 +290,12 @@ def test_slip_angles_match_the_reference_model_forward_and_reverse(world) -> Non
         for i, p in enumerate(world.cars):
             delta = world.last_actions[i, 1] * p.delta_max
             assert np.allclose(got[i], slip_angles(states[i], delta, p), atol=1e-12)
+
+
+def test_speed_limiter_holds_in_mujoco(world) -> None:
+    """Full throttle on the flat: the MuJoCo car stops accelerating at the car's v_limit."""
+    world.reset()
+    traj = _drive(world, 1200, [[1.0, 0.0], [1.0, 0.0]])  # 6 s: eq. 2 alone would reach ~50 m/s
+    p = world.cars[0]
+    assert np.isfinite(traj).all() and not world.diverged
+    assert (traj[-1, :, 3] > p.v_max).all() and (traj[:, :, 3] <= p.v_limit + 0.05).all()

@@ -3,6 +3,8 @@
 # autonomous racing"). Source: the authors' Unity code, as recorded in /work/shared/DESIGN.md
 # ("Reference numbers"): m = 1, I_z = 0.0488, l_f = l_r = 0.3125, B = 4, C = 1.5, D = 10 front
 # and rear, C_m1 = 15, C_m2 = 0.25, C_d = 0, kinematic model below 3 m/s, top speed ~20 m/s.
+# Top speed: eq. 2 with C_d = 0 has none below 60 m/s, so the source's ~20 m/s is enforced by the
+# drivetrain's speed limiter (v_limit: full drive up to v_max = 20, none at 21 m/s).
 # Not published there (chosen here, documented in docs/vehicle.md): C_roll = 0 (none in their
 # model), delta_max, body dimensions, centre-of-mass height, physics_dt (step study).
 name: h2h
@@ -24,6 +26,8 @@ C_roll: 0.0
 C_d: 0.0
 delta_max: 0.4
 v_max: 20.0
+v_limit: 21.0
+v_limit_band: 1.0
 v_kin: 3.0
 v_kin_min: 1.5
 tau_kin: 0.05

@@ -4,9 +4,12 @@ State ``(x, y, phi, vx, vy, omega)``: position and yaw in the world frame, veloc
 body frame. Input ``(d, delta)``: throttle in [-1, 1] and steering angle in **radians**.
 
 High speed (``|vx| >= v_kin``): eq. 2 exactly, with
-``F_rx = (C_m1 - C_m2 vx) d - C_roll sgn(vx) - C_d vx |vx|`` (drag and rolling resistance act
+``F_rx = g (C_m1 - C_m2 vx) d - C_roll sgn(vx) - C_d vx |vx|`` (drag and rolling resistance act
 against the motion so that a coasting car stops instead of reversing; ``sgn`` is smoothed over
-``ROLL_SMOOTHING_FRACTION * v_kin_min``). Reversing uses ``|vx|`` in the slip angles and
+``ROLL_SMOOTHING_FRACTION * v_kin_min``). ``g`` is the drivetrain's speed limiter
+(``CarParams.v_limit``): 1 unless the throttle pushes in the direction of travel within
+``v_limit_band`` of ``v_limit``, where it falls linearly to 0 (``g = 1`` always when
+``v_limit = 0``, eq. 2 as printed). Reversing uses ``|vx|`` in the slip angles and
 ``sgn(vx) delta``, so that the tire forces oppose the lateral slip in both directions.
 
 Low speed (``|vx| <= v_kin_min``): the kinematic bicycle, written as accelerations so that a
@@ -40,6 +43,7 @@ ROLL_SMOOTHING_FRACTION = 0.1
 COEFF_NAMES = (
     "m", "I_z", "l_f", "l_r", "B_f", "C_f", "D_f", "B_r", "C_r", "D_r",
     "C_m1", "C_m2", "C_roll", "C_d", "v_kin", "v_kin_min", "tau_kin", "wheelbase", "v_roll",
+    "v_limit", "v_limit_start", "v_limit_inv_band",
 )  # fmt: skip
 
 Coeffs = tuple[float, ...]
@@ -59,6 +63,7 @@ def model_coeffs(params: CarParams, t_s: float = 1.0) -> Coeffs:
         p.m, p.I_z, p.l_f, p.l_r, bf, cf, df, br, cr, dr,
         p.C_m1, p.C_m2, p.C_roll, p.C_d, p.v_kin, p.v_kin_min, p.tau_kin,
         p.l_f + p.l_r, max(ROLL_SMOOTHING_FRACTION * p.v_kin_min, 1e-9),
+        p.v_limit, (p.v_limit - p.v_limit_band) if p.v_limit > 0 else math.inf, 1.0 / p.v_limit_band,
     )  # fmt: skip
 
 
@@ -66,9 +71,13 @@ def body_forces(
     c: Coeffs, vx: float, vy: float, w: float, d: float, delta: float
 ) -> tuple[float, float, float]:
     """Applied body-frame force ``(F_x, F_y)`` (N) and yaw moment ``M_z`` (N m); scalar `math`."""
-    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll) = c
-    frx = (cm1 - cm2 * vx) * d - croll * _tanh(vx / vroll) - cd * vx * abs(vx)
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll,
+     vlim, vl0, vlinv) = c  # fmt: skip
     speed = abs(vx)
+    drive = (cm1 - cm2 * vx) * d
+    if speed > vl0 and d * vx > 0.0:  # speed limiter (vl0 is inf when there is none)
+        drive *= max(0.0, (vlim - speed) * vlinv)
+    frx = drive - croll * _tanh(vx / vroll) - cd * vx * abs(vx)
     if speed >= vkin:
         lam = 1.0
     elif speed <= vkmin:
@@ -110,9 +119,14 @@ def _body_forces_np(
     c: Coeffs, vx: np.ndarray, vy: np.ndarray, w: np.ndarray, d: np.ndarray, delta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vectorised :func:`body_forces` over arrays of equal shape."""
-    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll) = c
-    frx = (cm1 - cm2 * vx) * d - croll * np.tanh(vx / vroll) - cd * vx * np.abs(vx)
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll,
+     vlim, vl0, vlinv) = c  # fmt: skip
     speed = np.abs(vx)
+    drive = (cm1 - cm2 * vx) * d
+    if math.isfinite(vl0):
+        limit = np.clip((vlim - speed) * vlinv, 0.0, 1.0)
+        drive = np.where(d * vx > 0.0, drive * limit, drive)
+    frx = drive - croll * np.tanh(vx / vroll) - cd * vx * np.abs(vx)
     s = np.clip((speed - vkmin) / (vkin - vkmin), 0.0, 1.0)
     lam = s * s * (3.0 - 2.0 * s)
     safe = np.maximum(speed, vkmin)

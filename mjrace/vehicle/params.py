@@ -88,6 +88,13 @@ class CarParams:
     """Height of the centre of mass above the ground at rest (m)."""
     physics_dt: float
     """Default physics step (s), chosen by the step study in docs/vehicle.md."""
+    v_limit: float = 0.0
+    """Top speed the drivetrain enforces (m/s), like an electronic speed limiter: the throttle's
+    drive force fades linearly to zero over the last ``v_limit_band`` below it (when the
+    throttle pushes in the direction of travel; braking is untouched). 0 turns it off, which
+    is eq. 2 as printed."""
+    v_limit_band: float = 1.0
+    """Speed band (m/s) below ``v_limit`` over which the drive force fades out."""
     description: str = ""
     """One line on what the car is."""
     source: str = ""
@@ -121,7 +128,7 @@ class CarParams:
 
 _STR_FIELDS = {"name", "description", "source"}
 #: Fields that may be zero (losses); every other number must be strictly positive.
-_NONNEG_FIELDS = {"C_m2", "C_roll", "C_d", "v_kin_min"}
+_NONNEG_FIELDS = {"C_m2", "C_roll", "C_d", "v_kin_min", "v_limit"}
 
 
 def _check(p: CarParams, origin: str) -> None:
@@ -143,6 +150,10 @@ def _check(p: CarParams, origin: str) -> None:
     if p.v_kin_min >= p.v_kin:
         raise CarConfigError(
             f"{origin}: field 'v_kin_min' ({p.v_kin_min}) must be below 'v_kin' ({p.v_kin})"
+        )
+    if p.v_limit > 0 and p.v_limit <= p.v_limit_band:
+        raise CarConfigError(
+            f"{origin}: field 'v_limit' ({p.v_limit}) must be 0 (off) or above 'v_limit_band' ({p.v_limit_band})"
         )
     if p.delta_max >= math.pi / 2:
         raise CarConfigError(f"{origin}: field 'delta_max' must be below pi/2 rad, got {p.delta_max}")
