@@ -172,7 +172,8 @@ def tiny_run(tmp_path_factory):
     from mjrace.train.trainer import train
 
     out = tmp_path_factory.mktemp("run") / "ours"
-    summary = train("ours", steps=256, out=out, overrides=dict(TINY), progress=False)
+    # 1 s episodes, so that the rollouts hold finished episodes (time limit, stall, wall)
+    summary = train("ours", steps=256, out=out, overrides={**TINY, "env.race.max_time_s": 1.0}, progress=False)
     return out, summary
 
 
@@ -188,6 +189,14 @@ def test_tiny_run_writes_everything(tiny_run) -> None:
     assert rows[0].startswith("steps,") and len(rows) == 1 + 256 // 128
     t_s = [float(r.split(",")[4]) for r in rows[1:]]
     assert t_s == sorted(t_s) and t_s[0] == 0.0  # the curriculum ramps
+    import csv
+
+    from mjrace.sim.race import EndReason
+
+    for row in csv.DictReader(open(out / "curves.csv")):  # every episode end has its reason
+        assert int(row["episodes"]) > 0
+        fracs = [float(row[f"end_{k}"]) for k in EndReason.ALL]
+        assert sum(fracs) == pytest.approx(1.0, abs=1e-3) and float(row["end_time_limit"]) > 0
     assert list((out / "tb").glob("events.out.tfevents.*"))
 
 

@@ -36,6 +36,8 @@ class EndReason:
     WALL = "wall_collision"
     TIME_LIMIT = "time_limit"
     SIM_DIVERGED = "sim_diverged"
+    #: every reason, in a fixed order (the training logs have one column per reason)
+    ALL = (FINISHED, OFF_TRACK, WRONG_WAY, STUCK, WALL, TIME_LIMIT, SIM_DIVERGED)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """SB3 callbacks of a training run: statistics, checkpoints, snapshots and evaluation races.
 
 * :class:`StatsCallback` — per rollout: the mean of every reward term per episode, t_s, CBF
-  interference, laps and lap times, episode return, and the split of wall time between rollout
-  collection (env) and the PPO update (learner); to TensorBoard and to ``curves.csv``.
+  interference, laps and lap times, episode return, the fraction of episodes that ended for
+  each reason (``end_<reason>``: what kills the episodes), and the split of wall time between
+  rollout collection (env) and the PPO update (learner); to TensorBoard and to ``curves.csv``.
 * :class:`CheckpointCallback` — every ``checkpoint_every`` steps, at a rollout boundary (after the
   update): the model with its optimiser, the VecNormalize statistics and ``latest.json``, each
   written to a temporary name and renamed, ``latest.json`` last, so a run killed at any moment
@@ -25,6 +26,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from mjrace.envs.reward import TERMS
+from mjrace.sim.race import EndReason
 
 if TYPE_CHECKING:
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
@@ -56,7 +58,7 @@ def read_csv(path: Path) -> list[dict]:
 CURVE_FIELDS = [
     "steps", "episodes", "ep_return", "ep_length", "t_s", "interference", "laps", "best_lap_s",
     "lap_ratio", "progress_m", "collect_s", "train_s", "fps",
-] + [f"r_{k}" for k in TERMS]
+] + [f"r_{k}" for k in TERMS] + [f"end_{k}" for k in EndReason.ALL]
 
 
 class StatsCallback(BaseCallback):
@@ -119,6 +121,10 @@ class StatsCallback(BaseCallback):
                 best_lap_s=round(float(np.mean(best)), 3) if best else "",
                 lap_ratio=round(float(np.mean(ratio)), 4) if ratio else "",
             )
+            for k in EndReason.ALL:
+                frac = sum(e["end_reason"] == k for e in eps) / len(eps)
+                row[f"end_{k}"] = round(frac, 4)
+                lg.record(f"end_reason/{k}", frac)
             lg.record("rollout/ep_return", row["ep_return"])
             lg.record("cbf/interference", row["interference"])
             lg.record("race/laps", row["laps"])
