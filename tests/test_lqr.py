@@ -97,3 +97,36 @@ def test_bad_lqr_settings_are_rejected():
         LQRAgent(not_a_field=1.0)
     with pytest.raises(ConfigError):
         LQRAgent().act(AgentObservation(states=np.zeros((1, 6))))
+
+
+def test_reference_fast_paths_equal_the_vectorised_ones(setup):
+    """ReferencePath's scalar projection and profile table give the track's and racing line's
+    own answers (the control loop uses the fast paths, these the reference implementations)."""
+    from mjrace.control.reference import ReferencePath
+
+    track, world, raceline = setup
+    car = world.cars[0]
+    for rl, path in ((raceline, raceline.path), (None, track)):
+        ref = ReferencePath(track, car, rl)
+        rng = np.random.default_rng(1)
+        s_true = np.sort(rng.uniform(0, path.length, 40))
+        if rl is None:  # the centerline profile, periodic, as the fallback builds it
+            s_p, v_p = ref._profile
+            expect_v = np.interp(s_true % path.length, s_p, v_p, period=path.length)
+        else:
+            expect_v = raceline.speed(s_true)
+        assert np.allclose([ref.speed(s) for s in s_true], expect_v)
+        assert ref.speed(s_true[0] + 3 * path.length) == pytest.approx(expect_v[0])
+        for s in s_true[:5]:
+            pts = s + np.linspace(0.0, 12.0, 7)
+            got = ref.min_speed_ahead(s, 12.0, 7)
+            assert got == pytest.approx(min(ref.speed(p) for p in pts))
+        # drive round the path 0.4 m off it in 0.5 m steps (faster than any car per control
+        # step): the hinted projection equals the global search
+        s_walk = np.arange(0.0, path.length, 0.5)
+        xy = path.to_cartesian(s_walk, np.full_like(s_walk, 0.4))
+        ref.reset()
+        for p in xy:
+            got_s, got_e = ref.project_path(p) if rl is not None else ref.project_center(p)
+            want_s, want_e = path.to_frenet(p)
+            assert got_s == pytest.approx(float(want_s), abs=1e-6) and got_e == pytest.approx(0.4, abs=1e-6)

@@ -311,25 +311,42 @@ class ReferencePath:
             self._speed_fn = None
         self._s_hint_path: float | None = None
         self._s_hint_center: float | None = None
+        # the speed profile as one periodic table over the followed path (built once: the
+        # control loop looks it up several times per step)
+        L = float(self.path.length)
+        if raceline is not None:
+            self._speed_s = np.append(np.asarray(raceline.s, dtype=float), L)
+            self._speed_v = np.append(np.asarray(raceline.vx, dtype=float), float(raceline.vx[0]))
+        else:
+            assert self._profile is not None
+            s_p, v_p = self._profile
+            self._speed_s = np.append(np.asarray(s_p, dtype=float), float(s_p[0]) + L)
+            self._speed_v = np.append(np.asarray(v_p, dtype=float), float(v_p[0]))
+            self._speed_s0 = float(s_p[0])
 
     def reset(self) -> None:
         """Forget the projection hints (call at the start of an episode)."""
         self._s_hint_path = None
         self._s_hint_center = None
 
+    def _speed_table(self, s_path):
+        """Periodic linear interpolation of the profile table at ``s_path`` (scalar or array)."""
+        L = self.path.length
+        if self._speed_fn is not None:
+            return np.interp(np.mod(s_path, L), self._speed_s, self._speed_v)
+        s0 = self._speed_s0  # a centerline profile may start after s = 0
+        return np.interp(np.mod(np.subtract(s_path, s0), L) + s0, self._speed_s, self._speed_v)
+
     def speed(self, s_path: float) -> float:
         """Profile speed at arc length ``s_path`` of the followed path (periodic)."""
-        if self._speed_fn is not None:
-            return float(np.asarray(self._speed_fn(self.path.wrap(s_path))).reshape(()))
-        assert self._profile is not None  # set whenever there is no raceline speed function
-        s, v = self._profile
-        return float(np.interp(s_path % self.path.length, s, v, period=self.path.length))
+        return float(self._speed_table(float(s_path)))
 
     def min_speed_ahead(self, s_path: float, distance: float, samples: int) -> float:
         """Smallest profile speed over ``[s_path, s_path + distance]`` (``samples`` points)."""
         if distance <= 0 or samples <= 1:
             return self.speed(s_path)
-        return min(self.speed(s_path + distance * k / (samples - 1)) for k in range(samples))
+        pts = float(s_path) + distance * np.arange(samples) / (samples - 1)
+        return float(np.min(self._speed_table(pts)))
 
     def lane_speed_ahead(self, s_center: float, lane: float, distance: float, samples: int) -> float:
         """Smallest speed allowed on the lane at offset ``lane`` over the next ``distance`` m.
@@ -372,15 +389,19 @@ class ReferencePath:
 
     def project_path(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the followed path, keeping a hint for the next call."""
-        s, e = self.path.to_frenet(xy, s_hint=self._s_hint_path)
-        s, e = float(s), float(e)
+        if self._s_hint_path is None:
+            s, e = (float(v) for v in self.path.to_frenet(xy))
+        else:  # scalar Newton steps from the last projection (falls back to the search)
+            s, e = self.path.project_near(float(xy[0]), float(xy[1]), self._s_hint_path)
         self._s_hint_path = s
         return s, e
 
     def project_center(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the centerline, keeping a hint for the next call."""
-        s, e = self.track.to_frenet(xy, s_hint=self._s_hint_center)
-        s, e = float(s), float(e)
+        if self._s_hint_center is None:
+            s, e = (float(v) for v in self.track.to_frenet(xy))
+        else:
+            s, e = self.track.project_near(float(xy[0]), float(xy[1]), self._s_hint_center)
         self._s_hint_center = s
         return s, e
 
@@ -418,8 +439,7 @@ class ReferencePath:
             s, e = self.project_center(xy)
             ref = self.track
             e1 = e - float(lane_offset)
-        psi_ref = float(ref.heading(s))
-        kappa_c = float(ref.curvature(s))
+        psi_ref, kappa_c = ref.heading_curvature_at(s)
         if lane_offset is not None:
             # Curvature of the offset curve at lateral offset e_t: kappa / (1 - kappa e_t).
             kappa = kappa_c / max(1.0 - kappa_c * float(lane_offset), 1e-3)
