@@ -1,17 +1,20 @@
 """Copy trained policies into assets/policies/ and draw the training curves into docs/.
 
-    python scripts/ship_policies.py [RUN_ROOT]
+    python scripts/ship_policies.py [RUN_ROOT] [--suffix SUFFIX] [--methods ours,...]
 
-For each method with RUN_ROOT/<method>/policy.zip: assets/policies/<method>.zip (actor weights
-and normalisation statistics, no optimiser), assets/policies/<method>.curves.csv and
-.evaluation.csv (the run's curves and evaluation races). Figures: docs/training_curves.png and
-docs/training_wins.png.
+For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: assets/policies/<method><SUFFIX>.zip
+(actor weights and normalisation statistics, no optimiser), and beside it .curves.csv and
+.evaluation.csv (the run's curves and evaluation races). Figures:
+docs/training_curves<SUFFIX>.png and docs/training_wins<SUFFIX>.png (``-`` written ``_``); with
+both ``ours`` and ``ours-no-curriculum``, docs/training_rewards<SUFFIX>.json (mean return after t_end). The
+suffix names a budget, e.g. ``--suffix -2m`` for the runs in RUN_ROOT/ours-2m, ...
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import shutil
-import sys
 from pathlib import Path
 
 from mjrace.train.plots import plot_runs, plot_wins
@@ -20,21 +23,21 @@ ROOT = Path(__file__).resolve().parents[1]
 METHODS = ("ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum")
 
 
-def reward_after_t_end(runs_root: Path, method: str = "ours", baseline: str = "ours-no-curriculum") -> dict:
+def reward_after_t_end(runs_root: Path, method: str = "ours", baseline: str = "ours-no-curriculum",
+                       suffix: str = "") -> dict:
     """Mean episode return of ``method`` and ``baseline`` over the rollouts after the method's
     t_end (the paper's "training rewards" comparison, same step range for both)."""
     import csv
-    import json
 
     from mjrace.train.config import load_method_config
 
-    run = runs_root / method
+    run = runs_root / f"{method}{suffix}"
     cfg = load_method_config(run / "config.yaml")
     total = json.loads((run / "run.json").read_text())["total_steps"]
     t_end = cfg.curriculum.t_end_frac * total
     out = {"t_end": t_end, "total_steps": total}
     for name in (method, baseline):
-        rows = list(csv.DictReader(open(runs_root / name / "curves.csv")))
+        rows = list(csv.DictReader(open(runs_root / f"{name}{suffix}" / "curves.csv")))
         vals = [float(r["ep_return"]) for r in rows if r["ep_return"] and float(r["steps"]) > t_end]
         laps = [float(r["laps"]) for r in rows if r["laps"] and float(r["steps"]) > t_end]
         out[name] = {"mean_ep_return": sum(vals) / max(1, len(vals)), "mean_laps": sum(laps) / max(1, len(laps)),
@@ -43,28 +46,33 @@ def reward_after_t_end(runs_root: Path, method: str = "ours", baseline: str = "o
 
 
 def main() -> None:
-    runs_root = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "runs"
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs_root", nargs="?", default=str(ROOT / "runs"))
+    ap.add_argument("--suffix", default="", help="run folder and shipped name suffix, e.g. -2m")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    a = ap.parse_args()
+    runs_root, sfx = Path(a.runs_root), a.suffix
+    fig = sfx.replace("-", "_")  # docs/training_curves_2m.png for --suffix -2m
     dest = ROOT / "assets" / "policies"
     dest.mkdir(parents=True, exist_ok=True)
     runs = {}
-    for m in METHODS:
-        run = runs_root / m
+    for m in a.methods.split(","):
+        run = runs_root / f"{m}{sfx}"
         if not (run / "policy.zip").exists():
-            print(f"{m}: no policy yet")
+            print(f"{m}{sfx}: no policy yet")
             continue
         runs[m] = run
-        shutil.copyfile(run / "policy.zip", dest / f"{m}.zip")
+        shutil.copyfile(run / "policy.zip", dest / f"{m}{sfx}.zip")
         for name in ("curves.csv", "evaluation.csv"):
             if (run / name).exists():
-                shutil.copyfile(run / name, dest / f"{m}.{name}")
-        print(f"{m}: shipped {dest / (m + '.zip')}")
-    plot_runs(runs, ROOT / "docs" / "training_curves.png", "PPO training on paper16 (16 envs)")
-    plot_wins(runs, ROOT / "docs" / "training_wins.png")
+                shutil.copyfile(run / name, dest / f"{m}{sfx}.{name}")
+        print(f"{m}{sfx}: shipped {dest / (m + sfx + '.zip')}")
+    title = f"PPO training on paper16 (16 envs){' ' + sfx.lstrip('-') if sfx else ''}"
+    plot_runs(runs, ROOT / "docs" / f"training_curves{fig}.png", title)
+    plot_wins(runs, ROOT / "docs" / f"training_wins{fig}.png")
     if "ours" in runs and "ours-no-curriculum" in runs:
-        import json
-
-        cmp = reward_after_t_end(runs_root)
-        (ROOT / "docs" / "training_rewards.json").write_text(json.dumps(cmp, indent=2) + "\n")
+        cmp = reward_after_t_end(runs_root, suffix=sfx)
+        (ROOT / "docs" / f"training_rewards{fig}.json").write_text(json.dumps(cmp, indent=2) + "\n")
         print(json.dumps(cmp, indent=2))
 
 
