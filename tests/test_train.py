@@ -197,7 +197,15 @@ def test_tiny_run_writes_everything(tiny_run) -> None:
         assert int(row["episodes"]) > 0
         fracs = [float(row[f"end_{k}"]) for k in EndReason.ALL]
         assert sum(fracs) == pytest.approx(1.0, abs=1e-3) and float(row["end_time_limit"]) > 0
+        assert any(row[f"laps_vs_{k}"] != "" for k in ("follower", "agent", "snapshot"))
     assert list((out / "tb").glob("events.out.tfevents.*"))
+
+
+def test_opponent_kinds() -> None:
+    from mjrace.train.callbacks import opponent_kind
+
+    assert [opponent_kind(n) for n in ("follower", "none", "snapshot-2", "lqr", "pure-pursuit")] == [
+        "follower", "none", "snapshot", "agent", "agent"]
 
 
 def test_existing_run_needs_resume(tiny_run) -> None:

@@ -2,7 +2,8 @@
 
 * :class:`StatsCallback` — per rollout: the mean of every reward term per episode, t_s, CBF
   interference, laps and lap times, episode return, the fraction of episodes that ended for
-  each reason (``end_<reason>``: what kills the episodes), and the split of wall time between
+  each reason (``end_<reason>``: what kills the episodes), the mean laps against each kind of
+  opponent (``laps_vs_<kind>``: follower, classical agent, self-play snapshot, none), and the split of wall time between
   rollout collection (env) and the PPO update (learner); to TensorBoard and to ``curves.csv``.
 * :class:`CheckpointCallback` — every ``checkpoint_every`` steps, at a rollout boundary (after the
   update): the model with its optimiser, the VecNormalize statistics and ``latest.json``, each
@@ -59,6 +60,20 @@ CURVE_FIELDS = [
     "steps", "episodes", "ep_return", "ep_length", "t_s", "interference", "laps", "best_lap_s",
     "lap_ratio", "progress_m", "collect_s", "train_s", "fps",
 ] + [f"r_{k}" for k in TERMS] + [f"end_{k}" for k in EndReason.ALL]
+
+#: kinds of training opponent, for the per-kind laps (``laps_vs_<kind>``)
+OPPONENT_KINDS = ("follower", "agent", "snapshot", "none")
+CURVE_FIELDS += [f"laps_vs_{k}" for k in OPPONENT_KINDS]
+
+
+def opponent_kind(name: str | None) -> str:
+    """The kind of a pool opponent from its name: ``follower``, ``snapshot`` (``snapshot-<k>``),
+    ``none`` (a lone-car episode) or ``agent`` (a classical agent: ``lqr``, ``pure-pursuit``)."""
+    if name in ("follower", "none"):
+        return str(name)
+    if name is not None and name.startswith("snapshot"):
+        return "snapshot"
+    return "agent"
 
 
 class StatsCallback(BaseCallback):
@@ -121,6 +136,11 @@ class StatsCallback(BaseCallback):
                 best_lap_s=round(float(np.mean(best)), 3) if best else "",
                 lap_ratio=round(float(np.mean(ratio)), 4) if ratio else "",
             )
+            for kind in OPPONENT_KINDS:  # what the policy does against each kind of opponent
+                laps = [e["laps"] for e in eps if opponent_kind(e.get("opponent")) == kind]
+                if laps:
+                    row[f"laps_vs_{kind}"] = round(float(np.mean(laps)), 3)
+                    lg.record(f"race/laps_vs_{kind}", row[f"laps_vs_{kind}"])
             for k in EndReason.ALL:
                 frac = sum(e["end_reason"] == k for e in eps) / len(eps)
                 row[f"end_{k}"] = round(frac, 4)
