@@ -23,20 +23,27 @@ import numpy as np
 
 
 def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, solo: bool, seed: int) -> dict:
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from mjrace.tracks.registry import track_names
     from mjrace.train.config import load_method_config
-    from mjrace.train.trainer import _make_env, read_latest
+    from mjrace.train.policy_agent import CheckpointError
+    from mjrace.train.trainer import _load, _make_env, read_latest
 
     cfg = load_method_config(run / "config.yaml")
-    name = ckpt or Path(read_latest(run)["model"]).stem
+    if ckpt is None:
+        state = read_latest(run)
+    else:  # ckpt_<steps>: the checkpoint callback's names
+        steps = ckpt.rsplit("_", 1)[-1]
+        if not (ckpt.startswith("ckpt_") and steps.isdigit()):
+            raise CheckpointError(f"checkpoint name {ckpt!r} is not ckpt_<steps> (see {run / 'checkpoints'})")
+        state = {"model": f"{ckpt}.zip", "vecnorm": f"{ckpt}.vecnorm.pkl", "steps": int(steps)}
+    name = Path(state["model"]).stem
     tracks = track_names(cfg.training.tracks)
     venv = DummyVecEnv([_make_env(cfg, tracks[i % len(tracks)], t_s, seed + i, solo=solo) for i in range(envs)])
-    vn = VecNormalize.load(str(run / "checkpoints" / f"{name}.vecnorm.pkl"), venv)
+    # the trainer's loader: a missing or corrupt file is a CheckpointError naming it
+    model, vn = _load(run, state, venv, "cpu")
     vn.training, vn.norm_reward = False, False
-    model = PPO.load(str(run / "checkpoints" / f"{name}.zip"), device="cpu")
     obs = vn.reset()
     ends: collections.Counter = collections.Counter()
     laps, progress = [], []

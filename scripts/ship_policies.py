@@ -5,9 +5,10 @@
 For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: assets/policies/<method><SUFFIX>.zip
 (actor weights and normalisation statistics, no optimiser), and beside it .curves.csv and
 .evaluation.csv (the run's curves and evaluation races). Figures:
-docs/training_curves<SUFFIX>.png and docs/training_wins<SUFFIX>.png (``-`` written ``_``); with
-both ``ours`` and ``ours-no-curriculum``, docs/training_rewards<SUFFIX>.json (mean return after t_end). The
-suffix names a budget, e.g. ``--suffix -2m`` for the runs in RUN_ROOT/ours-2m, ...
+docs/training_curves<SUFFIX>.png and docs/training_wins<SUFFIX>.png (``-`` written ``_``);
+with both ``ours`` and ``ours-no-curriculum``, docs/training_rewards<SUFFIX>.json (mean return
+after t_end). The suffix names a budget, e.g. ``--suffix=-2m`` (with ``=``: the value starts
+with a dash) for the runs in RUN_ROOT/ours-2m, ...
 """
 
 from __future__ import annotations

@@ -303,26 +303,20 @@ class ReferencePath:
         self._profile: tuple[np.ndarray, np.ndarray] | None
         if raceline is not None:
             self.path = raceline.path
-            self._speed_fn = raceline.speed
             self._profile = None
+            s_p, v_p, s0 = np.asarray(raceline.s, dtype=float), np.asarray(raceline.vx, dtype=float), 0.0
         else:
             self.path = track
             self._profile = centerline_speed_profile(track, car, fallback or FallbackSpeedConfig())
-            self._speed_fn = None
+            s_p, v_p = (np.asarray(a, dtype=float) for a in self._profile)
+            s0 = float(s_p[0])  # a centerline profile may start after s = 0
         self._s_hint_path: float | None = None
         self._s_hint_center: float | None = None
-        # the speed profile as one periodic table over the followed path (built once: the
-        # control loop looks it up several times per step)
-        L = float(self.path.length)
-        if raceline is not None:
-            self._speed_s = np.append(np.asarray(raceline.s, dtype=float), L)
-            self._speed_v = np.append(np.asarray(raceline.vx, dtype=float), float(raceline.vx[0]))
-        else:
-            assert self._profile is not None
-            s_p, v_p = self._profile
-            self._speed_s = np.append(np.asarray(s_p, dtype=float), float(s_p[0]) + L)
-            self._speed_v = np.append(np.asarray(v_p, dtype=float), float(v_p[0]))
-            self._speed_s0 = float(s_p[0])
+        # the speed profile as one periodic table over the followed path, from s0 to s0 + length
+        # (built once: the control loop looks it up several times per step)
+        self._speed_s0 = s0
+        self._speed_s = np.append(s_p, s0 + float(self.path.length))
+        self._speed_v = np.append(v_p, float(v_p[0]))
 
     def reset(self) -> None:
         """Forget the projection hints (call at the start of an episode)."""
@@ -331,11 +325,8 @@ class ReferencePath:
 
     def _speed_table(self, s_path):
         """Periodic linear interpolation of the profile table at ``s_path`` (scalar or array)."""
-        L = self.path.length
-        if self._speed_fn is not None:
-            return np.interp(np.mod(s_path, L), self._speed_s, self._speed_v)
-        s0 = self._speed_s0  # a centerline profile may start after s = 0
-        return np.interp(np.mod(np.subtract(s_path, s0), L) + s0, self._speed_s, self._speed_v)
+        s0 = self._speed_s0
+        return np.interp(np.mod(np.subtract(s_path, s0), self.path.length) + s0, self._speed_s, self._speed_v)
 
     def speed(self, s_path: float) -> float:
         """Profile speed at arc length ``s_path`` of the followed path (periodic)."""
@@ -387,21 +378,24 @@ class ReferencePath:
             v_ref = min(v_ref, float(v_target))
         return ReferenceErrors(s, e1, e2, e1_dot, e2_dot, kappa, v_ref)
 
+    @staticmethod
+    def _project(curve, xy: np.ndarray, hint: float | None) -> tuple[float, float]:
+        """``(s, e)`` of ``xy`` on ``curve``: a global search without a hint, else scalar Newton
+        steps from it (:meth:`~mjrace.tracks.Track.project_near`, which falls back to the search)."""
+        if hint is None:
+            s, e = curve.to_frenet(xy)
+            return float(s), float(e)
+        return curve.project_near(float(xy[0]), float(xy[1]), hint)
+
     def project_path(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the followed path, keeping a hint for the next call."""
-        if self._s_hint_path is None:
-            s, e = (float(v) for v in self.path.to_frenet(xy))
-        else:  # scalar Newton steps from the last projection (falls back to the search)
-            s, e = self.path.project_near(float(xy[0]), float(xy[1]), self._s_hint_path)
+        s, e = self._project(self.path, xy, self._s_hint_path)
         self._s_hint_path = s
         return s, e
 
     def project_center(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the centerline, keeping a hint for the next call."""
-        if self._s_hint_center is None:
-            s, e = (float(v) for v in self.track.to_frenet(xy))
-        else:
-            s, e = self.track.project_near(float(xy[0]), float(xy[1]), self._s_hint_center)
+        s, e = self._project(self.track, xy, self._s_hint_center)
         self._s_hint_center = s
         return s, e
 

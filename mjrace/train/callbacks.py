@@ -3,8 +3,9 @@
 * :class:`StatsCallback` — per rollout: the mean of every reward term per episode, t_s, CBF
   interference, laps and lap times, episode return, the fraction of episodes that ended for
   each reason (``end_<reason>``: what kills the episodes), the mean laps against each kind of
-  opponent (``laps_vs_<kind>``: follower, classical agent, self-play snapshot, none), and the split of wall time between
-  rollout collection (env) and the PPO update (learner); to TensorBoard and to ``curves.csv``.
+  opponent (``laps_vs_<kind>``: follower, classical agent, self-play snapshot, none), and the
+  split of wall time between rollout collection (env) and the PPO update (learner); to
+  TensorBoard and to ``curves.csv``.
 * :class:`CheckpointCallback` — every ``checkpoint_every`` steps, at a rollout boundary (after the
   update): the model with its optimiser, the VecNormalize statistics and ``latest.json``, each
   written to a temporary name and renamed, ``latest.json`` last, so a run killed at any moment
@@ -56,14 +57,13 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+#: kinds of training opponent, for the per-kind laps (``laps_vs_<kind>``)
+OPPONENT_KINDS = ("follower", "agent", "snapshot", "none")
+
 CURVE_FIELDS = [
     "steps", "episodes", "ep_return", "ep_length", "t_s", "interference", "laps", "best_lap_s",
     "lap_ratio", "progress_m", "collect_s", "train_s", "fps",
-] + [f"r_{k}" for k in TERMS] + [f"end_{k}" for k in EndReason.ALL]
-
-#: kinds of training opponent, for the per-kind laps (``laps_vs_<kind>``)
-OPPONENT_KINDS = ("follower", "agent", "snapshot", "none")
-CURVE_FIELDS += [f"laps_vs_{k}" for k in OPPONENT_KINDS]
+] + [f"r_{k}" for k in TERMS] + [f"end_{k}" for k in EndReason.ALL] + [f"laps_vs_{k}" for k in OPPONENT_KINDS]
 
 
 def opponent_kind(name: str | None) -> str:
