@@ -1,10 +1,12 @@
 """Copy trained policies into assets/policies/ and draw the training curves into docs/.
 
-    python scripts/ship_policies.py [RUN_ROOT] [--suffix SUFFIX] [--methods ours,...]
+    python scripts/ship_policies.py [RUN_ROOT] [--suffix SUFFIX] [--methods ours,...] [--pick final|val-best]
 
 For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: assets/policies/<method><SUFFIX>.zip
 (actor weights and normalisation statistics, no optimiser), and beside it .curves.csv and
-.evaluation.csv (the run's curves and evaluation races). Figures:
+.evaluation.csv (the run's curves and evaluation races). ``--pick val-best`` ships the run's
+``policy_val_best.zip`` instead (the candidate ``mjrace select-checkpoint`` chose on the validation
+tracks), and its selection table as .selection.json. Figures:
 docs/training_curves<SUFFIX>.png and docs/training_wins<SUFFIX>.png (``-`` written ``_``);
 with both ``ours`` and ``ours-no-curriculum``, docs/training_rewards<SUFFIX>.json (mean return
 after t_end). The suffix names a budget, e.g. ``--suffix=-2m`` (with ``=``: the value starts
@@ -51,6 +53,8 @@ def main() -> None:
     ap.add_argument("runs_root", nargs="?", default=str(ROOT / "runs"))
     ap.add_argument("--suffix", default="", help="run folder and shipped name suffix, e.g. -2m")
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--pick", choices=("final", "val-best"), default="final",
+                    help="the run's last policy, or the one chosen on validation races")
     a = ap.parse_args()
     runs_root, sfx = Path(a.runs_root), a.suffix
     fig = sfx.replace("-", "_")  # docs/training_curves_2m.png for --suffix -2m
@@ -62,8 +66,13 @@ def main() -> None:
         if not (run / "policy.zip").exists():
             print(f"{m}{sfx}: no policy yet")
             continue
+        src = run / ("policy.zip" if a.pick == "final" else "policy_val_best.zip")
+        if not src.exists():
+            raise SystemExit(f"{src}: missing; run `mjrace select-checkpoint {run}` first")
         runs[m] = run
-        shutil.copyfile(run / "policy.zip", dest / f"{m}{sfx}.zip")
+        shutil.copyfile(src, dest / f"{m}{sfx}.zip")
+        if a.pick == "val-best":
+            shutil.copyfile(run / "selection" / "summary.json", dest / f"{m}{sfx}.selection.json")
         for name in ("curves.csv", "evaluation.csv"):
             if (run / name).exists():
                 shutil.copyfile(run / name, dest / f"{m}{sfx}.{name}")

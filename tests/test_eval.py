@@ -312,6 +312,15 @@ def test_tournament_resumes_after_a_kill_and_a_cut_line(tmp_path, monkeypatch):
     assert len(tournament._done_ids(log)) == 5
 
 
+def test_tournament_in_worker_processes_gives_the_same_races(tmp_path):
+    """--workers 2 races in spawned processes: the same records (by id) as one process."""
+    cfg = TournamentConfig(agents=("lqr", "pure-pursuit"), tracks=("oval",), races_per_pair=2, laps=1)
+    serial = run_tournament(cfg, tmp_path / "one", progress=False)
+    par = run_tournament(dataclasses.replace(cfg, workers=2), tmp_path / "two", progress=False)
+    assert par == serial and serial["n_races"] == 2
+    assert tournament._done_ids(tmp_path / "one" / "races.jsonl") == tournament._done_ids(tmp_path / "two" / "races.jsonl")
+
+
 def test_tournament_refuses_to_resume_other_settings(tmp_path, monkeypatch):
     cfg = TournamentConfig(agents=("lqr", "pure-pursuit"), tracks=("oval",), races_per_pair=1, laps=1)
     calls: list = []
@@ -333,6 +342,7 @@ def test_tournament_refuses_to_resume_other_settings(tmp_path, monkeypatch):
     (["--races", "0"], ">= 1"),
     (["--laps", "0"], ">= 1"),
     (["--car", "nosuchcar"], "unknown car"),
+    (["--workers", "0"], "workers must be >= 1"),
 ])
 def test_cli_tournament_bad_input_exits_2(args, message, tmp_path, capsys):
     out = tmp_path / "tour"

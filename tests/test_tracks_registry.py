@@ -56,6 +56,29 @@ def test_test_tracks_are_never_training_tracks():
             assert abs(a.length - b.length) > 0.5 or not np.allclose(a.points[:5], b.points[:5])
 
 
+def test_validation_tracks_are_neither_training_nor_test_tracks(monkeypatch):
+    """The 'val' group (checkpoint selection) covers every (direction, turns) class once, with
+    seeds of its own range, and check_disjoint guards it."""
+    from mjrace.errors import TrackError
+    from mjrace.tracks import registry
+
+    val = track_names("val")
+    assert val == ["val-0", "val-1", "val-2", "val-3"]
+    assert {(SPECS[n].direction, SPECS[n].turns) for n in val} == {
+        (d, t) for d in ("cw", "ccw") for t in ("steep", "moderate")}
+    assert all(registry.VAL_SEED_BASE <= SPECS[n].seed < registry.TEST_SEED_BASE for n in val)
+    cfg = GeneratorConfig()
+    for n in val:
+        tr = get_track(n)
+        assert tr.direction == SPECS[n].direction
+        lo, hi = cfg.radius_range(SPECS[n].turns)
+        assert lo <= tr.min_radius() <= hi
+    bad = dict(SPECS, **{"val-9": registry.TrackSpec("val-9", "val", registry.TEST_SEED_BASE, "cw", "steep")})
+    monkeypatch.setattr(registry, "SPECS", bad)
+    with pytest.raises(TrackError, match="val-9"):
+        check_disjoint()  # a validation seed in the test range
+
+
 def test_cache_and_unknown_names(tmp_path):
     assert get_track("paper16-cw-steep-0") is get_track("paper16-cw-steep-0")
     with pytest.raises(UnknownNameError, match="paper16-cw-steep-0.*test-0") as info:

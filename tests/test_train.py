@@ -415,3 +415,68 @@ def test_probe_checkpoint_script(tiny_run) -> None:
     assert set(rep["ends"]) <= {"race_finished", "wall_collision", "stuck", "wrong_way", "off_track", "time_limit"}
     with pytest.raises(MjraceError, match="config.yaml"):  # not a run folder: named
         mod.probe(out / "nowhere", None, 1.0, episodes=1, envs=1, solo=True, seed=0)
+
+
+def _copy_run(tiny_run, tmp_path: Path) -> Path:
+    import shutil
+
+    src, _ = tiny_run
+    dst = tmp_path / "run"
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_select_checkpoint_races_candidates_on_validation_tracks(tiny_run, tmp_path: Path) -> None:
+    """`mjrace select-checkpoint` races the run's snapshots and final policy, writes every race,
+    copies the best to policy_val_best.zip, resumes without racing again, and refuses the test
+    tracks and an unfinished run."""
+    import csv
+
+    from mjrace.cli import main
+    from mjrace.train.selection import SelectionConfig, candidates, select_checkpoint
+
+    run = _copy_run(tiny_run, tmp_path)
+    cfg = SelectionConfig(tracks=("oval",), opponent="pure-pursuit", races_per_track=2, laps=1,
+                          from_frac=0.0, every=1)
+    cands = candidates(run, cfg)
+    assert cands[-1] == ("policy.zip", 256) and ("snapshots/snap_000000128.zip", 128) in cands
+    assert candidates(run, SelectionConfig(from_frac=0.9))[:-1] == []  # the window starts at 230
+    seen: list[dict] = []
+    summary = select_checkpoint(run, cfg, progress=False, on_candidate=seen.append)
+    rows = list(csv.DictReader(open(run / "selection" / "races.csv")))
+    assert len(rows) == 2 * len(cands) and len(seen) == len(cands)
+    assert [r["ego_start_side"] for r in rows[:2]] == ["left", "right"]
+    assert {r["track"] for r in rows} == {"oval"} and {r["opponent"] for r in rows} == {"pure-pursuit"}
+    best = summary["best"]
+    assert best["key"] == max(c["key"] for c in summary["candidates"])
+    assert (run / "policy_val_best.zip").read_bytes() == (run / best["candidate"]).read_bytes()
+    again: list[dict] = []
+    assert select_checkpoint(run, cfg, progress=False, on_candidate=again.append)["best"] == best
+    assert again == []  # resumed: nothing raced twice
+    with pytest.raises(ConfigError, match="other settings"):
+        select_checkpoint(run, SelectionConfig(tracks=("oval",), opponent="lqr", races_per_track=2, laps=1))
+    with pytest.raises(ConfigError, match="leak the test set"):
+        SelectionConfig(tracks=("val", "test-1")).track_list()
+    assert SelectionConfig().track_list() == ["val-0", "val-1", "val-2", "val-3"]
+    (run / "run.json").write_text(json.dumps({"method": "ours", "total_steps": 512}))
+    with pytest.raises(MjraceError, match="256 of its 512 steps"):
+        candidates(run, cfg)
+    assert main(["select-checkpoint", str(tmp_path / "nowhere"), "--no-progress"]) == 2
+    assert main(["select-checkpoint", str(run), "--tracks", "test-0", "--no-progress"]) == 2
+
+
+def test_select_checkpoint_in_worker_processes_gives_the_same_races(tiny_run, tmp_path: Path) -> None:
+    import csv
+
+    from mjrace.train.selection import SelectionConfig, select_checkpoint
+
+    run = _copy_run(tiny_run, tmp_path)
+    kw = dict(tracks=("oval",), opponent="pure-pursuit", races_per_track=1, laps=1, from_frac=0.0, every=1)
+    select_checkpoint(run, SelectionConfig(**kw, workers=2), progress=False)
+    par = sorted(csv.DictReader(open(run / "selection" / "races.csv")), key=lambda r: r["candidate"])
+    import shutil
+
+    shutil.rmtree(run / "selection")
+    select_checkpoint(run, SelectionConfig(**kw), progress=False)
+    ser = sorted(csv.DictReader(open(run / "selection" / "races.csv")), key=lambda r: r["candidate"])
+    assert par == ser and len(ser) == 2

@@ -52,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--car", default="h2h")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--out", required=True, help="output folder (resumes if it holds races)")
+    t.add_argument("--workers", type=int, default=1, help="processes racing side by side (default 1)")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=_tournament)
 
@@ -121,7 +122,7 @@ def _tournament(args: argparse.Namespace) -> int:
     for tr in args.tracks:
         assets.track(tr)
     cfg = TournamentConfig(agents=args.agents, tracks=args.tracks, races_per_pair=args.races,
-                           laps=args.laps, car=args.car, seed=args.seed)
+                           laps=args.laps, car=args.car, seed=args.seed, workers=args.workers)
     summary = run_tournament(cfg, args.out, progress=not args.no_progress)
     print(format_summary(summary))
     print(f"results: {args.out}/races.jsonl, {args.out}/summary.md")

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from mjrace.errors import ConfigError
+from mjrace.eval.parallel import run_jobs
 from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
 
 
@@ -37,6 +38,9 @@ class TournamentConfig:
         car: vehicle parameter set of every car.
         seed: base seed; race ``k`` of a pair on a track uses ``seed + k``.
         swap_sides: alternate which agent is car 0 between consecutive races of a pair.
+        env_overrides: further :class:`~mjrace.envs.config.EnvConfig` overrides of every race.
+        workers: processes racing side by side (:func:`mjrace.eval.parallel.run_jobs`); the
+            races and their results do not depend on it, only the order of ``races.jsonl``.
     """
 
     agents: tuple[str, ...] = ("ours", "ours-no-cbf", "thakkar", "mcts-lqr", "e2e")
@@ -47,6 +51,11 @@ class TournamentConfig:
     seed: int = 0
     swap_sides: bool = True
     env_overrides: dict[str, Any] = field(default_factory=dict)
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ConfigError(f"tournament workers must be >= 1, got {self.workers}")
 
 
 def schedule(cfg: TournamentConfig) -> list[dict[str, Any]]:
@@ -61,6 +70,11 @@ def schedule(cfg: TournamentConfig) -> list[dict[str, Any]]:
                     "seed": cfg.seed + k,
                 })
     return races
+
+
+def _race(setup: RaceSetup) -> dict[str, Any]:
+    """One race without a progress bar (a worker process's job)."""
+    return run_race(setup, progress=False)
 
 
 def _done_ids(path: Path) -> dict[str, dict]:
@@ -122,10 +136,10 @@ def run_tournament(
         from tqdm import tqdm
 
         bar = tqdm(total=len(todo) + len(done), initial=len(done), desc="tournament", unit="race")
-    for race in todo:
-        setup = RaceSetup(track=race["track"], car=cfg.car, agents=tuple(race["agents"]),
-                          laps=cfg.laps, seed=race["seed"], env_overrides=dict(cfg.env_overrides))
-        result = run_race(setup, progress=False)
+    setups = [(RaceSetup(track=race["track"], car=cfg.car, agents=tuple(race["agents"]), laps=cfg.laps,
+                         seed=race["seed"], env_overrides=dict(cfg.env_overrides)),) for race in todo]
+    for i, result in run_jobs(_race, setups, cfg.workers):
+        race = todo[i]
         rec = {"id": race["id"], **result}
         with log.open("a") as f:
             f.write(json.dumps(rec) + "\n")

@@ -129,5 +129,5 @@ def register(subparsers) -> None:
         c.set_defaults(func=func)
 
     ls = sub.add_parser("list", help="list registry track names (JSON)")
-    ls.add_argument("--group", choices=("paper16", "test", "basic"))
+    ls.add_argument("--group", choices=("paper16", "val", "test", "basic"))
     ls.set_defaults(func=cmd_list)

@@ -8,6 +8,10 @@ Groups:
 * ``"test"``: ``test-0`` (ccw, steep), ``test-1`` (cw, moderate), ``test-2`` (cw, steep),
   generated from seeds :data:`TEST_SEED_BASE` and up that no training set uses
   (:func:`training_seeds` and :func:`check_disjoint` state and check that).
+* ``"val"``: ``val-0`` .. ``val-3`` (one per (direction, turns) class), generated from seeds
+  :data:`VAL_SEED_BASE` and up, disjoint from both: the tracks on which a training run's
+  checkpoints are compared (:mod:`mjrace.train.selection`), so that choosing a checkpoint never
+  looks at the test tracks.
 * ``"basic"``: ``oval`` — an elliptical oval for smoke tests.
 
 Generated tracks are cached (``lru_cache``): the same name returns the same object, so treat
@@ -28,6 +32,10 @@ from mjrace.tracks.track import Track
 PAPER16_SEEDS: tuple[int, ...] = (0, 1, 2, 3)
 #: Test tracks use seeds from here on; training sets must stay below it.
 TEST_SEED_BASE: int = 1000
+#: Validation tracks use seeds from here up to TEST_SEED_BASE; training sets stay below it.
+VAL_SEED_BASE: int = 500
+#: (direction, turns) of val-0, val-1, ...: every class of the training set once.
+VAL_CLASSES: tuple[tuple[str, str], ...] = (("ccw", "steep"), ("cw", "moderate"), ("cw", "steep"), ("ccw", "moderate"))
 
 
 @dataclass(frozen=True)
@@ -36,7 +44,7 @@ class TrackSpec:
 
     Attributes:
         name: registry name.
-        group: ``"paper16"``, ``"test"`` or ``"basic"``.
+        group: ``"paper16"``, ``"val"``, ``"test"`` or ``"basic"``.
         seed: generator seed (``None`` for analytic tracks).
         direction: ``"cw"`` or ``"ccw"``.
         turns: ``"moderate"`` or ``"steep"`` (``None`` for analytic tracks).
@@ -59,16 +67,19 @@ def _specs() -> dict[str, TrackSpec]:
     for i, (direction, turns) in enumerate((("ccw", "steep"), ("cw", "moderate"), ("cw", "steep"))):
         name = f"test-{i}"
         out[name] = TrackSpec(name, "test", TEST_SEED_BASE + i, direction, turns)
+    for i, (direction, turns) in enumerate(VAL_CLASSES):
+        name = f"val-{i}"
+        out[name] = TrackSpec(name, "val", VAL_SEED_BASE + i, direction, turns)
     out["oval"] = TrackSpec("oval", "basic", None, "ccw", None)
     return out
 
 
 SPECS: dict[str, TrackSpec] = _specs()
-GROUPS: tuple[str, ...] = ("paper16", "test", "basic")
+GROUPS: tuple[str, ...] = ("paper16", "val", "test", "basic")
 
 
 def track_names(group: str | None = None) -> list[str]:
-    """Registry names, all or of one group (``"paper16"``, ``"test"``, ``"basic"``)."""
+    """Registry names, all or of one group (``"paper16"``, ``"val"``, ``"test"``, ``"basic"``)."""
     if group is None:
         return list(SPECS)
     if group not in GROUPS:
@@ -83,12 +94,17 @@ def training_seeds() -> set[tuple[int, str, str | None]]:
 
 
 def check_disjoint() -> None:
-    """Raise TrackError if a test track shares its generator settings with a training track."""
+    """Raise TrackError if a test or validation track shares its generator settings with a
+    training track, or a validation track's seed is in the test range."""
     train = training_seeds()
+    lo_hi = {"val": (VAL_SEED_BASE, TEST_SEED_BASE), "test": (TEST_SEED_BASE, None)}
     for sp in SPECS.values():
-        if sp.group == "test" and ((sp.seed, sp.direction, sp.turns) in train
-                                   or sp.seed is None or sp.seed < TEST_SEED_BASE):
-            raise TrackError(f"test track {sp.name!r} overlaps the training set")
+        if sp.group not in lo_hi:
+            continue
+        lo, hi = lo_hi[sp.group]
+        if ((sp.seed, sp.direction, sp.turns) in train or sp.seed is None or sp.seed < lo
+                or (hi is not None and sp.seed >= hi)):
+            raise TrackError(f"{sp.group} track {sp.name!r} overlaps the training set or the other held-out group")
 
 
 @lru_cache(maxsize=64)
