@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -106,6 +107,10 @@ def test_shipped_variants_differ_from_ours_only_where_the_paper_says() -> None:
         assert not env.cbf.enabled and env.race.stall_time_s == 0.0
         assert env.reward == ours.reward and env.lidar == ours.lidar
         assert env.race.laps == ours.race.laps and env.race.max_time_s == ours.race.max_time_s
+    base, decay = load_method_config("ours"), load_method_config("ours-lr-decay")
+    assert decay.env_config() == ours and decay.curriculum == base.curriculum
+    assert decay.ppo.learning_rate_final_frac == 0.1
+    assert dataclasses.replace(decay.ppo, learning_rate_final_frac=1.0) == base.ppo
 
 
 def test_schedule_values() -> None:
@@ -480,3 +485,27 @@ def test_select_checkpoint_in_worker_processes_gives_the_same_races(tiny_run, tm
     select_checkpoint(run, SelectionConfig(**kw), progress=False)
     ser = sorted(csv.DictReader(open(run / "selection" / "races.csv")), key=lambda r: r["candidate"])
     assert par == ser and len(ser) == 2
+
+
+def test_linear_learning_rate_decays_over_the_whole_run(tmp_path: Path) -> None:
+    """ppo.learning_rate_final_frac: the step size falls linearly over the run's total steps,
+    is logged per rollout in curves.csv, and continues on the same line after a resume."""
+    import csv
+
+    from mjrace.train.config import LinearLearningRate
+    from mjrace.train.trainer import train
+
+    over = {**TINY, "env.race.max_time_s": 1.0, "ppo.learning_rate_final_frac": 0.1, "ppo.learning_rate": 1e-3}
+    out = tmp_path / "lr"
+    train("ours", steps=256, out=out, overrides=over, progress=False)
+    rows = list(csv.DictReader(open(out / "curves.csv")))
+    lr = [float(r["learning_rate"]) for r in rows]
+    assert lr == pytest.approx([1e-3 * (0.1 + 0.9 * (1 - s / 256)) for s in (128, 256)])
+    train("ours", steps=512, out=out, overrides=over, resume=True, progress=False)
+    rows = list(csv.DictReader(open(out / "curves.csv")))
+    assert [float(r["learning_rate"]) for r in rows][2:] == pytest.approx([1e-3 * (0.1 + 0.9 * (1 - s / 512)) for s in (384, 512)])
+    assert LinearLearningRate(1.0, 0.5)(0.5) == 0.75
+    constant = load_method_config("ours").ppo
+    assert constant.learning_rate_final_frac == 1.0 and constant.schedule() == constant.learning_rate
+    with pytest.raises(ConfigError, match="ppo.learning_rate_final_frac"):
+        load_method_config("ours", {"ppo.learning_rate_final_frac": 1.5})

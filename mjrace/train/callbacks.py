@@ -62,7 +62,7 @@ OPPONENT_KINDS = ("follower", "agent", "snapshot", "none")
 
 CURVE_FIELDS = [
     "steps", "episodes", "ep_return", "ep_length", "t_s", "interference", "laps", "best_lap_s",
-    "lap_ratio", "progress_m", "collect_s", "train_s", "fps",
+    "lap_ratio", "progress_m", "collect_s", "train_s", "fps", "learning_rate",
 ] + [f"r_{k}" for k in TERMS] + [f"end_{k}" for k in EndReason.ALL] + [f"laps_vs_{k}" for k in OPPONENT_KINDS]
 
 
@@ -114,6 +114,8 @@ class StatsCallback(BaseCallback):
             "steps": self.num_timesteps, "episodes": len(eps), "t_s": self.curriculum.t_s,
             "collect_s": round(self.collect_s, 3), "train_s": round(self.train_s, 3),
             "fps": round(n_samples / max(1e-9, self.collect_s + self.train_s), 1),
+            # the step size of the update that follows this rollout (SB3's progress formula)
+            "learning_rate": float(self.model.lr_schedule(1.0 - self.num_timesteps / self.model._total_timesteps)),
         }
         lg = self.logger
         lg.record("curriculum/t_s", self.curriculum.t_s)

@@ -55,6 +55,10 @@ class PPOConfig:
         vf_coef: value loss weight.
         max_grad_norm: gradient norm clip.
         log_std_init: initial log standard deviation of the Gaussian around the tanh mean.
+        learning_rate_final_frac: the step size at the end of the run as a fraction of
+            ``learning_rate``, reached linearly over the run's total steps (1.0, the default: a
+            constant step size; :class:`LinearLearningRate`). A decaying step size is one
+            candidate cure for the late-training decline (docs/training.md).
     """
 
     learning_rate: float
@@ -68,6 +72,29 @@ class PPOConfig:
     vf_coef: float
     max_grad_norm: float
     log_std_init: float
+    learning_rate_final_frac: float = 1.0
+
+    def schedule(self) -> LinearLearningRate | float:
+        """What SB3's ``learning_rate`` gets: a float, or the linear schedule."""
+        if self.learning_rate_final_frac == 1.0:
+            return self.learning_rate
+        return LinearLearningRate(self.learning_rate, self.learning_rate * self.learning_rate_final_frac)
+
+
+@dataclass(frozen=True)
+class LinearLearningRate:
+    """A step size going linearly from ``start`` to ``end`` over a run.
+
+    SB3 calls it with ``progress_remaining`` (1 at the run's first step, 0 at its last, counted
+    over the run's total steps, so a resumed run continues the same line). A module-level class,
+    so that a checkpoint pickles it by reference.
+    """
+
+    start: float
+    end: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.end + (self.start - self.end) * progress_remaining
 
 
 @dataclass(frozen=True)
@@ -295,6 +322,8 @@ def _check(cfg: MethodConfig, source: str) -> None:
     for k in ("n_steps", "batch_size", "n_epochs"):
         if getattr(p, k) < 1:
             raise bad(f"ppo.{k}", f"must be >= 1, got {getattr(p, k)}")
+    if not 0.0 <= p.learning_rate_final_frac <= 1.0:
+        raise bad("ppo.learning_rate_final_frac", f"must be in [0, 1], got {p.learning_rate_final_frac}")
     if cfg.network.activation not in ("tanh", "relu"):
         raise bad("network.activation", f"must be 'tanh' or 'relu', got {cfg.network.activation!r}")
     if cfg.network.layers < 1 or cfg.network.units < 1:

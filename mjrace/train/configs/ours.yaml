@@ -32,6 +32,7 @@ ppo: &ppo
   vf_coef: 0.5
   max_grad_norm: 0.5
   log_std_init: -0.7
+  learning_rate_final_frac: 1.0   # the step size at the end over the start: 1 = constant; < 1 = linear decay
 network: {layers: 8, units: 128, activation: tanh}
 training:
   total_steps: 2000000
