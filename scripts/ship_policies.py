@@ -1,6 +1,7 @@
 """Copy trained policies into assets/policies/ and draw the training curves into docs/.
 
-    python scripts/ship_policies.py [RUN_ROOT] [--suffix SUFFIX] [--methods ours,...] [--pick final|val-best]
+    python scripts/ship_policies.py [RUN_ROOT] [--suffix SUFFIX] [--ship-suffix S] [--methods ours,...]
+                                    [--pick final|val-best]
 
 For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: assets/policies/<method><SUFFIX>.zip
 (actor weights and normalisation statistics, no optimiser), and beside it .curves.csv and
@@ -10,7 +11,9 @@ tracks), and its selection table as .selection.json. Figures:
 docs/training_curves<SUFFIX>.png and docs/training_wins<SUFFIX>.png (``-`` written ``_``);
 with both ``ours`` and ``ours-no-curriculum``, docs/training_rewards<SUFFIX>.json (mean return
 after t_end). The suffix names a budget, e.g. ``--suffix=-2m`` (with ``=``: the value starts
-with a dash) for the runs in RUN_ROOT/ours-2m, ...
+with a dash) for the runs in RUN_ROOT/ours-2m, ... ``--ship-suffix`` names the shipped files and
+figures instead (default: the same suffix; ``--ship-suffix ""`` ships the runs in
+RUN_ROOT/<method>-2m as the plain agent names ``ours``, ...).
 """
 
 from __future__ import annotations
@@ -53,11 +56,13 @@ def main() -> None:
     ap.add_argument("runs_root", nargs="?", default=str(ROOT / "runs"))
     ap.add_argument("--suffix", default="", help="run folder and shipped name suffix, e.g. -2m")
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--ship-suffix", default=None, help="suffix of the shipped names (default: --suffix)")
     ap.add_argument("--pick", choices=("final", "val-best"), default="final",
                     help="the run's last policy, or the one chosen on validation races")
     a = ap.parse_args()
     runs_root, sfx = Path(a.runs_root), a.suffix
-    fig = sfx.replace("-", "_")  # docs/training_curves_2m.png for --suffix -2m
+    ship = sfx if a.ship_suffix is None else a.ship_suffix
+    fig = ship.replace("-", "_")  # docs/training_curves_2m.png for --suffix -2m
     dest = ROOT / "assets" / "policies"
     dest.mkdir(parents=True, exist_ok=True)
     runs = {}
@@ -70,13 +75,13 @@ def main() -> None:
         if not src.exists():
             raise SystemExit(f"{src}: missing; run `mjrace select-checkpoint {run}` first")
         runs[m] = run
-        shutil.copyfile(src, dest / f"{m}{sfx}.zip")
+        shutil.copyfile(src, dest / f"{m}{ship}.zip")
         if a.pick == "val-best":
-            shutil.copyfile(run / "selection" / "summary.json", dest / f"{m}{sfx}.selection.json")
+            shutil.copyfile(run / "selection" / "summary.json", dest / f"{m}{ship}.selection.json")
         for name in ("curves.csv", "evaluation.csv"):
             if (run / name).exists():
-                shutil.copyfile(run / name, dest / f"{m}{sfx}.{name}")
-        print(f"{m}{sfx}: shipped {dest / (m + sfx + '.zip')}")
+                shutil.copyfile(run / name, dest / f"{m}{ship}.{name}")
+        print(f"{m}{sfx}: shipped {dest / (m + ship + '.zip')}")
     title = f"PPO training on paper16 (16 envs){' ' + sfx.lstrip('-') if sfx else ''}"
     plot_runs(runs, ROOT / "docs" / f"training_curves{fig}.png", title)
     plot_wins(runs, ROOT / "docs" / f"training_wins{fig}.png")

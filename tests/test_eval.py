@@ -396,3 +396,19 @@ def test_race_start_side_can_be_fixed():
             assert sides == [side, "right" if side == "left" else "left"]
     with pytest.raises(MjraceError, match="start_side"):
         run_race(RaceSetup(track="oval", agents=("lqr",), start_side="middle"), progress=False)
+
+
+def test_evaluate_policies_script_balances_start_sides():
+    """scripts/evaluate_policies.py: odd seeds start the policy on the right, even on the left."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "evaluate_policies.py"
+    spec = importlib.util.spec_from_file_location("evaluate_policies", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    right = mod._one("race", "pure-pursuit", "lqr", "oval", 1, 1)
+    assert right["start_side"] == "right" and right["seed"] == 1 and right["winner"] in ("pure-pursuit", "lqr")
+    alone = mod._one("alone", "pure-pursuit", "lqr", "oval", 0, 1)
+    assert alone["laps"] == 1 and alone["ratio"] > 0.5 and alone["end_reason"] == "race_finished"
