@@ -7,7 +7,7 @@ For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: assets/policies/<meth
 (actor weights and normalisation statistics, no optimiser), and beside it .curves.csv and
 .evaluation.csv (the run's curves and evaluation races). ``--pick val-best`` ships the run's
 ``policy_val_best.zip`` instead (the candidate ``mjrace select-checkpoint`` chose on the validation
-tracks), and its selection table as .selection.json. Figures:
+tracks), its selection table as .selection.json, and the figure docs/training_selection<SUFFIX>.png. Figures:
 docs/training_curves<SUFFIX>.png and docs/training_wins<SUFFIX>.png (``-`` written ``_``);
 with both ``ours`` and ``ours-no-curriculum``, docs/training_rewards<SUFFIX>.json (mean return
 after t_end). The suffix names a budget, e.g. ``--suffix=-2m`` (with ``=``: the value starts
@@ -23,7 +23,7 @@ import json
 import shutil
 from pathlib import Path
 
-from mjrace.train.plots import plot_runs, plot_wins
+from mjrace.train.plots import plot_runs, plot_selection, plot_wins
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = ("ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum")
@@ -85,6 +85,8 @@ def main() -> None:
     title = f"PPO training on paper16 (16 envs){' ' + sfx.lstrip('-') if sfx else ''}"
     plot_runs(runs, ROOT / "docs" / f"training_curves{fig}.png", title)
     plot_wins(runs, ROOT / "docs" / f"training_wins{fig}.png")
+    if a.pick == "val-best":
+        plot_selection(runs, ROOT / "docs" / f"training_selection{fig}.png")
     if "ours" in runs and "ours-no-curriculum" in runs:
         cmp = reward_after_t_end(runs_root, suffix=sfx)
         (ROOT / "docs" / f"training_rewards{fig}.json").write_text(json.dumps(cmp, indent=2) + "\n")

@@ -458,6 +458,12 @@ def test_select_checkpoint_races_candidates_on_validation_tracks(tiny_run, tmp_p
     again: list[dict] = []
     assert select_checkpoint(run, cfg, progress=False, on_candidate=again.append)["best"] == best
     assert again == []  # resumed: nothing raced twice
+    from mjrace.train.plots import plot_runs, plot_selection, plot_wins
+
+    for plot in (plot_selection, plot_wins):  # the figures ship_policies.py draws
+        png = plot({"tiny": run}, tmp_path / f"{plot.__name__}.png")
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert plot_runs({"tiny": run}, tmp_path / "curves.png", "tiny").stat().st_size > 10_000
     with pytest.raises(ConfigError, match="other settings"):
         select_checkpoint(run, SelectionConfig(tracks=("oval",), opponent="lqr", races_per_track=2, laps=1))
     with pytest.raises(ConfigError, match="leak the test set"):

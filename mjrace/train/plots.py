@@ -81,8 +81,45 @@ def plot_wins(runs: dict[str, Path], out_png: Path) -> Path:
     for ax in axes:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-    axes[0].legend()
+    if axes[0].get_legend_handles_labels()[0]:  # a run without evaluation races draws none
+        axes[0].legend()
     fig.tight_layout()
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png
+
+
+def plot_selection(runs: dict[str, Path], out_png: Path) -> Path:
+    """Wins and laps of each run's candidates on the validation races (``RUN/selection/``), the
+    chosen one circled: how a run's policy changes late in training, on tracks it never saw."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for name, folder in runs.items():
+        p = Path(folder) / "selection" / "summary.json"
+        if not p.exists():
+            continue
+        s = json.loads(p.read_text())
+        xs = [c["steps"] for c in s["candidates"]]
+        line = axes[0].plot(xs, [c["win_rate"] for c in s["candidates"]], "o-", label=name)[0]
+        axes[1].plot(xs, [c["mean_laps"] for c in s["candidates"]], "o-", color=line.get_color())
+        b = s["best"]
+        axes[0].plot([b["steps"]], [b["win_rate"]], "o", ms=14, mfc="none", color=line.get_color())
+        axes[1].plot([b["steps"]], [b["mean_laps"]], "o", ms=14, mfc="none", color=line.get_color())
+    axes[0].set_title("validation win rate vs opponent (circled: chosen)")
+    axes[1].set_title("validation laps per race")
+    for ax in axes:
+        ax.set_xlabel("env steps of the candidate")
+        ax.grid(alpha=0.3)
+    if axes[0].get_legend_handles_labels()[0]:  # a run without evaluation races draws none
+        axes[0].legend()
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=90)
     plt.close(fig)
     return out_png
