@@ -314,8 +314,7 @@ def test_cli_exits_2_on_bad_input(tmp_path: Path, capsys) -> None:
     assert main(["train", "--method", "ours", "--set", "ppo.nope=1", "--out", str(tmp_path / "w")]) == 2
 
 
-@pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum",
-                                    "ours-2m", "ours-no-curriculum-2m"])
+@pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum"])
 def test_shipped_policy_drives_forward(method: str) -> None:
     """Each shipped policy loads by its agent name, matches its method's observation, and drives:
     from the grid of a held-out test track it makes progress in 3 s of race time."""
@@ -324,9 +323,8 @@ def test_shipped_policy_drives_forward(method: str) -> None:
     from mjrace.envs.core import RaceCore
 
     agent = make_agent(method)
-    assert agent.meta["method"] == method.removesuffix("-2m") and agent.meta["num_timesteps"] >= 500_000
-    if method.endswith("-2m"):
-        assert agent.meta["num_timesteps"] >= 2_000_000
+    # the checkpoint of a 2M-step run chosen on the validation tracks (from half the run on)
+    assert agent.meta["method"] == method and agent.meta["num_timesteps"] >= 1_000_000
     core = RaceCore(make_config(None, track="test-1", n_cars=1))
     core.reset(seed=0)
     agent.reset(AgentContext(track=core.track, car=core.car, index=0, raceline=core.raceline,
@@ -338,6 +336,21 @@ def test_shipped_policy_drives_forward(method: str) -> None:
         core.step(a[None])
     assert core.race.records[0].progress > 15.0, core.race.records[0].progress
     core.close()
+
+
+@pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum"])
+def test_shipped_policy_is_the_one_its_selection_chose(method: str) -> None:
+    """assets/policies/<name>.selection.json: validation races only, the chosen candidate has the
+    most wins (then laps), and the shipped file holds that candidate's step count."""
+    from mjrace.tracks.registry import SPECS
+    from mjrace.train.policy_agent import POLICY_DIR, read_policy_file
+
+    sel = json.loads((POLICY_DIR / f"{method}.selection.json").read_text())
+    assert sel["tracks"] and all(SPECS[t].group == "val" for t in sel["tracks"])
+    assert sel["best"]["key"] == max(c["key"] for c in sel["candidates"])
+    assert all(c["races"] == sel["races_per_candidate"] for c in sel["candidates"])
+    meta, _ = read_policy_file(POLICY_DIR / f"{method}.zip")
+    assert meta["num_timesteps"] == sel["best"]["steps"]
 
 
 def test_a_policy_file_races_by_its_path(tmp_path: Path, capsys) -> None:

@@ -223,14 +223,15 @@ def _factory(method: str):
     return make
 
 
+#: The shipped policies: 2M steps (the paper's budget) on the car with its speed limiter, each the
+#: checkpoint its run did best with on the validation tracks (``mjrace select-checkpoint``;
+#: ``assets/policies/<name>.selection.json``).
 _DESCRIPTIONS = {
     "ours": "PPO + raceline MCTS, racing line in the observation, tire + CBF curriculum (assets/policies/ours.zip)",
     "ours-no-cbf": "PPO + raceline MCTS, racing line in the observation, tire curriculum only",
     "thakkar": "Thakkar et al.: PPO + min-time MCTS, no racing line, no curriculum",
     "e2e": "end-to-end PPO: no planner, no racing line, no curriculum",
     "ours-no-curriculum": "ablation: ours trained with no curriculum (the real tire from the start, no shield)",
-    "ours-2m": "ours trained for 2M steps, the paper's budget, with the car's speed limiter (the others: 600k, without)",
-    "ours-no-curriculum-2m": "the no-curriculum ablation trained for 2M steps with the car's speed limiter",
 }
 for _name, _desc in _DESCRIPTIONS.items():
     register_agent(_name, _desc)(_factory(_name))
