@@ -1,7 +1,7 @@
 """Evaluate the shipped policies on the held-out test tracks; JSON to stdout (and a file).
 
     python scripts/evaluate_policies.py [--methods ours,...] [--races 4] [--first-seed 0] [--no-alone]
-                                        [--opponent mcts-lqr] [--workers 2] [--out docs/training_eval.json]
+                                        [--opponent mcts-lqr] [--workers 2] [--out results/evaluation.json]
 
 Per method: (1) alone on each test track (1 car, 3 laps): best and mean lap time against the
 racing line's lap-time estimate; (2) 3-lap races against the opponent, seeds first-seed ..
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from mjrace.eval.parallel import run_jobs
 from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
@@ -47,7 +48,7 @@ def main() -> None:
     ap.add_argument("--no-alone", action="store_true", help="skip the lone-car laps")
     ap.add_argument("--laps", type=int, default=3)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--out", default="docs/training_eval.json")
+    ap.add_argument("--out", default="results/evaluation.json")
     a = ap.parse_args()
     methods = a.methods.split(",")
     jobs = []
@@ -72,6 +73,7 @@ def main() -> None:
         report[m] = {"opponent": a.opponent, "alone": alone, "races": races, "wins": wins,
                      "wins_per_track": per_track, "n_races": len(races), "win_rate": wins / max(1, len(races))}
         print(m, json.dumps({k: v for k, v in report[m].items() if k != "races"}), flush=True)
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, report)
 
 
