@@ -60,7 +60,6 @@ opponents:
   speed_min: 0.5
   speed_max: 0.95
   max_snapshots: 3
-  # Share of the 16 envs in which the learner drives alone (TimeTrial). The shipped 600k policies
-  # and the 2M runs were trained with 0; 0.125 (2 of 16) mixes in the lone-car case they are
-  # evaluated on.
+  # Share of the 16 envs in which the learner drives alone (TimeTrial). The shipped policies were
+  # trained with 0; 0.125 (2 of 16) mixes in the lone-car case they are evaluated on.
   solo_fraction: 0.0
