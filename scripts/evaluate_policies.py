@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from mjrace.eval.parallel import run_jobs
-from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
+from mjrace.eval.race_runner import RaceSetup, alternating_side, run_race, write_json_atomic
 from mjrace.tracks.registry import track_names
 
 
@@ -30,9 +30,8 @@ def _one(kind: str, method: str, opponent: str, track: str, seed: int, laps: int
                 "mean_lap_s": c["mean_lap_s"], "raceline_lap_s": r["raceline_lap_time_s"],
                 "ratio": c["best_lap_s"] / r["raceline_lap_time_s"] if c["best_lap_s"] else None,
                 "wall_collisions": c["wall_collisions"], "end_reason": c.get("end_reason")}
-    side = "left" if seed % 2 == 0 else "right"
-    r = run_race(RaceSetup(track=track, agents=(method, opponent), laps=laps, seed=seed, start_side=side),
-                 progress=False)
+    r = run_race(RaceSetup(track=track, agents=(method, opponent), laps=laps, seed=seed,
+                           start_side=alternating_side(seed)), progress=False)
     return {"track": track, "seed": seed, "winner": r["winner"], "start_side": r["cars"][0]["start_side"],
             "laps": r["cars"][0]["laps_completed"], "opp_laps": r["cars"][1]["laps_completed"],
             "best_lap_s": r["cars"][0]["best_lap_s"], "wall_collisions": r["cars"][0]["wall_collisions"],

@@ -398,16 +398,9 @@ def test_race_start_side_can_be_fixed():
         run_race(RaceSetup(track="oval", agents=("lqr",), start_side="middle"), progress=False)
 
 
-def test_evaluate_policies_script_balances_start_sides():
+def test_evaluate_policies_script_balances_start_sides(load_script):
     """scripts/evaluate_policies.py: odd seeds start the policy on the right, even on the left."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "evaluate_policies.py"
-    spec = importlib.util.spec_from_file_location("evaluate_policies", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("evaluate_policies")
     right = mod._one("race", "pure-pursuit", "lqr", "oval", 1, 1)
     assert right["start_side"] == "right" and right["seed"] == 1 and right["winner"] in ("pure-pursuit", "lqr")
     alone = mod._one("alone", "pure-pursuit", "lqr", "oval", 0, 1)

@@ -417,17 +417,10 @@ def test_training_evaluation_races_cover_both_start_sides() -> None:
     assert all(set(r) == set(EVAL_FIELDS) and r["steps"] == 7 for r in rows)
 
 
-def test_probe_checkpoint_script(tiny_run) -> None:
+def test_probe_checkpoint_script(tiny_run, load_script) -> None:
     """scripts/probe_checkpoint.py runs a run's latest checkpoint in its training envs."""
-    import importlib.util
-    from pathlib import Path
-
     out, _ = tiny_run
-    path = Path(__file__).resolve().parents[1] / "scripts" / "probe_checkpoint.py"
-    spec = importlib.util.spec_from_file_location("probe_checkpoint", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("probe_checkpoint")
     rep = mod.probe(out, None, 1.0, episodes=3, envs=2, solo=True, seed=0)
     assert rep["ckpt"] == "ckpt_000000256" and sum(rep["ends"].values()) == 3
     assert set(rep["ends"]) <= {"race_finished", "wall_collision", "stuck", "wrong_way", "off_track", "time_limit"}

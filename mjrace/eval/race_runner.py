@@ -139,6 +139,12 @@ class _LaneCounter:
         self.last_lane[i] = lane
 
 
+def alternating_side(k: int) -> str:
+    """Car 0's grid slot in race ``k`` of a series: left for even ``k``, right for odd, so that a
+    series of evaluation races is balanced (seeds alone can draw the same side many times)."""
+    return "left" if k % 2 == 0 else "right"
+
+
 def run_race(
     setup: RaceSetup,
     video: str | os.PathLike | None = None,

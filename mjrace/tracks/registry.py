@@ -32,6 +32,8 @@ from mjrace.tracks.track import Track
 PAPER16_SEEDS: tuple[int, ...] = (0, 1, 2, 3)
 #: Test tracks use seeds from here on; training sets must stay below it.
 TEST_SEED_BASE: int = 1000
+#: (direction, turns) of test-0, test-1, test-2.
+TEST_CLASSES: tuple[tuple[str, str], ...] = (("ccw", "steep"), ("cw", "moderate"), ("cw", "steep"))
 #: Validation tracks use seeds from here up to TEST_SEED_BASE; training sets stay below it.
 VAL_SEED_BASE: int = 500
 #: (direction, turns) of val-0, val-1, ...: every class of the training set once.
@@ -64,12 +66,10 @@ def _specs() -> dict[str, TrackSpec]:
             for i, seed in enumerate(PAPER16_SEEDS):
                 name = f"paper16-{direction}-{turns}-{i}"
                 out[name] = TrackSpec(name, "paper16", seed, direction, turns)
-    for i, (direction, turns) in enumerate((("ccw", "steep"), ("cw", "moderate"), ("cw", "steep"))):
-        name = f"test-{i}"
-        out[name] = TrackSpec(name, "test", TEST_SEED_BASE + i, direction, turns)
-    for i, (direction, turns) in enumerate(VAL_CLASSES):
-        name = f"val-{i}"
-        out[name] = TrackSpec(name, "val", VAL_SEED_BASE + i, direction, turns)
+    for group, base, classes in (("test", TEST_SEED_BASE, TEST_CLASSES), ("val", VAL_SEED_BASE, VAL_CLASSES)):
+        for i, (direction, turns) in enumerate(classes):
+            name = f"{group}-{i}"
+            out[name] = TrackSpec(name, group, base + i, direction, turns)
     out["oval"] = TrackSpec("oval", "basic", None, "ccw", None)
     return out
 

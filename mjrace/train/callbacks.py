@@ -232,7 +232,7 @@ def evaluation_races(agent_factory, opponent: str, tracks: list[str], races_per_
                      laps: int, steps: int = 0, t_s: float = 1.0) -> list[dict]:
     """Race the agent made by ``agent_factory()`` against ``opponent``; one row per race."""
     from mjrace.control.agent import register_agent
-    from mjrace.eval.race_runner import RaceSetup, run_race
+    from mjrace.eval.race_runner import RaceSetup, alternating_side, run_race
 
     name = "__training__"
     register_agent(name, "the policy being trained")(lambda **_: agent_factory())
@@ -241,9 +241,8 @@ def evaluation_races(agent_factory, opponent: str, tracks: list[str], races_per_
         for k in range(races_per_track):
             # car 0 alternates between the grid's left and right slots (seeds alone drew
             # "left" for both of the default 2 races per track)
-            side = "left" if k % 2 == 0 else "right"
             res = run_race(RaceSetup(track=track, agents=(name, opponent), laps=laps, seed=k,
-                                     start_side=side), progress=False)
+                                     start_side=alternating_side(k)), progress=False)
             ego, opp = res["cars"][0], res["cars"][1]
             rl = res["raceline_lap_time_s"]
             rows.append({

@@ -30,27 +30,26 @@ def _smooth(ys: list[float], k: int = 5) -> list[float]:
     return out
 
 
-def plot_runs(runs: dict[str, Path], out_png: Path, title: str = "training curves") -> Path:
-    """One figure: episode return, laps per episode, progress, t_s and CBF interference per method."""
+def _subplots(nrows: int, ncols: int, figsize: tuple[float, float]):
+    """A figure on the non-interactive backend (figures are written to files, never shown)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [("ep_return", "episode return"), ("progress_m", "progress per episode (m)"),
-              ("laps", "laps per episode"), ("t_s", "curriculum t_s"),
-              ("interference", "CBF interference |u - u_ref|"), ("fps", "steps/s (this run)")]
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7))
-    for ax, (key, label) in zip(axes.flat, panels):
-        for name, folder in runs.items():
-            xs, ys = _series(_rows(Path(folder) / "curves.csv"), key)
-            if xs:
-                ax.plot(xs, _smooth(ys) if key not in ("t_s",) else ys, label=name)
-        ax.set_title(label)
-        ax.set_xlabel("env steps")
+    return plt.subplots(nrows, ncols, figsize=figsize)
+
+
+def _finish(fig, axes, out_png: Path, xlabel: str = "env steps") -> Path:
+    """Label and grid every panel, put the legend (if any line has a label) in the first, write
+    ``out_png`` and close the figure."""
+    import matplotlib.pyplot as plt
+
+    for ax in axes:
+        ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
-    axes.flat[0].legend()
-    fig.suptitle(title)
+    if axes[0].get_legend_handles_labels()[0]:  # e.g. no run had evaluation races: no legend
+        axes[0].legend()
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=90)
@@ -58,14 +57,25 @@ def plot_runs(runs: dict[str, Path], out_png: Path, title: str = "training curve
     return out_png
 
 
+def plot_runs(runs: dict[str, Path], out_png: Path, title: str = "training curves") -> Path:
+    """One figure: episode return, laps per episode, progress, t_s and CBF interference per method."""
+    panels = [("ep_return", "episode return"), ("progress_m", "progress per episode (m)"),
+              ("laps", "laps per episode"), ("t_s", "curriculum t_s"),
+              ("interference", "CBF interference |u - u_ref|"), ("fps", "steps/s (this run)")]
+    fig, axes = _subplots(2, 3, figsize=(14, 7))
+    for ax, (key, label) in zip(axes.flat, panels):
+        for name, folder in runs.items():
+            xs, ys = _series(_rows(Path(folder) / "curves.csv"), key)
+            if xs:
+                ax.plot(xs, _smooth(ys) if key not in ("t_s",) else ys, label=name)
+        ax.set_title(label)
+    fig.suptitle(title)
+    return _finish(fig, list(axes.flat), out_png)
+
+
 def plot_wins(runs: dict[str, Path], out_png: Path) -> Path:
     """Win rate and laps completed against the evaluation opponent across training."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = _subplots(1, 2, figsize=(10, 4))
     for name, folder in runs.items():
         rows = _rows(Path(folder) / "evaluation.csv")
         by: dict[float, list[dict]] = {}
@@ -78,15 +88,7 @@ def plot_wins(runs: dict[str, Path], out_png: Path) -> Path:
         axes[1].plot(xs, [sum(int(r["ego_laps"]) for r in by[x]) / len(by[x]) for x in xs], "o-", label=name)
     axes[0].set_title("win rate vs evaluation opponent")
     axes[1].set_title("laps completed per race")
-    for ax in axes:
-        ax.set_xlabel("env steps")
-        ax.grid(alpha=0.3)
-    if axes[0].get_legend_handles_labels()[0]:  # a run without evaluation races draws none
-        axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(out_png, dpi=90)
-    plt.close(fig)
-    return out_png
+    return _finish(fig, axes, out_png)
 
 
 def plot_selection(runs: dict[str, Path], out_png: Path) -> Path:
@@ -94,12 +96,7 @@ def plot_selection(runs: dict[str, Path], out_png: Path) -> Path:
     chosen one circled: how a run's policy changes late in training, on tracks it never saw."""
     import json
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = _subplots(1, 2, figsize=(10, 4))
     for name, folder in runs.items():
         p = Path(folder) / "selection" / "summary.json"
         if not p.exists():
@@ -113,13 +110,4 @@ def plot_selection(runs: dict[str, Path], out_png: Path) -> Path:
         axes[1].plot([b["steps"]], [b["mean_laps"]], "o", ms=14, mfc="none", color=line.get_color())
     axes[0].set_title("validation win rate vs opponent (circled: chosen)")
     axes[1].set_title("validation laps per race")
-    for ax in axes:
-        ax.set_xlabel("env steps of the candidate")
-        ax.grid(alpha=0.3)
-    if axes[0].get_legend_handles_labels()[0]:  # a run without evaluation races draws none
-        axes[0].legend()
-    fig.tight_layout()
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=90)
-    plt.close(fig)
-    return out_png
+    return _finish(fig, axes, out_png, "env steps of the candidate")
