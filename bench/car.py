@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from mjrace.sim.world import World
+from mjrace.mjutil import suspended
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.dynamics import _body_forces_np
 
@@ -68,7 +69,7 @@ def bench_world(world: World, steps: int, repeats: int) -> dict:
     def raw() -> None:
         mujoco.mj_step(m, d)
 
-    with cb.suspended():
+    with suspended():
         t_plain = _best(raw, steps, repeats)
     t_cb = _best(raw, steps, repeats)
     acts = np.tile([0.5, 0.05], (world.n_cars, 1))

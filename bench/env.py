@@ -41,7 +41,7 @@ def main() -> None:
     import gymnasium as gym
 
     import mjrace  # noqa: F401
-    from mjrace.vehicle import callback
+    from mjrace.mjutil import suspended
 
     rss0 = _rss_mb()
     # Constant-action opponent: measures the environment, not the opponent's controller.
@@ -65,7 +65,7 @@ def main() -> None:
         m, d = world.model, mujoco.MjData(world.model)
         mujoco.mj_resetData(m, d)
         n = args.steps * world.n_substeps
-        with callback.suspended():
+        with suspended():
             t0 = time.perf_counter()
             for _ in range(n):
                 mujoco.mj_step(m, d)
@@ -89,7 +89,7 @@ def main() -> None:
     def run_bare_replay(simulate: bool = True) -> float:
         m, d = world.model, mujoco.MjData(world.model)
         nsub = world.n_substeps
-        with callback.suspended():
+        with suspended():
             t0 = time.perf_counter()
             for k in range(args.steps):
                 d.qpos[:] = qpos_rec[k]

@@ -17,7 +17,7 @@ from mjrace.errors import MjraceError
 #: Modules that add command groups. A module missing from an install is skipped.
 COMMAND_MODULES: tuple[str, ...] = (
     "mjrace.tracks.cli",
-    "mjrace.vehicle.cli",
+    "mjrace.sim.cli",
     "mjrace.raceline.cli",
     "mjrace.eval.cli",
     "mjrace.train.cli",

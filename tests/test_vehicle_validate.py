@@ -9,7 +9,7 @@ import pytest
 
 from mjrace.cli import main
 from mjrace.vehicle import car_names, load_car
-from mjrace.vehicle.validate import (
+from mjrace.sim.validate import (
     MANEUVERS,
     ValidationConfig,
     compare,

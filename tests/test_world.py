@@ -11,6 +11,7 @@ import pytest
 
 from mjrace import World
 from mjrace.errors import ConfigError
+from mjrace.mjutil import compile_spec
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle import load_car
 from mjrace.vehicle.car_mjcf import LidarLayout
@@ -191,7 +192,7 @@ def test_callback_cleared_around_compiles() -> None:
         spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
         with pytest.raises(Exception):  # noqa: B017 - MuJoCo's own failure mode, documented
             spec.compile()
-        model = cb.compile_spec(spec)
+        model = compile_spec(spec)
         assert model.ngeom == 1 and mujoco.get_mjcb_control() is cb._dispatch
         other = mujoco.MjData(model)
         mujoco.mj_step(model, other)  # unregistered data: the dispatcher leaves it alone

@@ -97,7 +97,7 @@ def make_lane_grid(
 
     Args:
         track: the track (centerline and widths).
-        raceline: its :class:`~mjrace.raceline.raceline.Raceline`.
+        raceline: its :class:`~mjrace.raceline.line.Raceline`.
         n_checkpoints: number of equally spaced checkpoints (first at ``s = 0``); or give
             ``spacing`` instead.
         n_lanes: lanes per checkpoint.

@@ -21,6 +21,7 @@ import numpy as np
 from mjrace.errors import RacelineError
 from mjrace.raceline.config import RacelineConfig
 from mjrace.raceline.ggv import GGV
+from mjrace.raceline.line import raceline_from_offsets
 from mjrace.raceline.mincurv import Corridor, MinCurvatureSolver, SolveResult, discrete_curvature
 from mjrace.raceline.speed_profile import lap_time, speed_profile_closed
 from mjrace.tracks.track import Track
@@ -47,8 +48,6 @@ def refine_min_time(
     cfg: RacelineConfig,
 ) -> tuple[Any, dict[str, Any]]:
     """Search the length weight; return the faster of ``line`` and the best refined line."""
-    from mjrace.raceline.raceline import raceline_from_offsets
-
     t_base = quick_lap_time(corr, base.alpha, ggv)
     tried: dict[float, tuple[float, np.ndarray]] = {0.0: (t_base, base.alpha)}
     alpha = base.alpha

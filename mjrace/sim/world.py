@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from mjrace.errors import ConfigError
+from mjrace.mjutil import compile_spec
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, CarLook, CarNames, LidarLayout, add_car
 from mjrace.vehicle.dynamics import model_coeffs
@@ -114,7 +115,7 @@ class World:
 
         spec = self._build_spec(track_config)
         self.spec = spec
-        self.model = cb.compile_spec(spec)
+        self.model = compile_spec(spec)
         self.data = mujoco.MjData(self.model)
         self._cache_ids()
         self._forces = cb.TireForces(

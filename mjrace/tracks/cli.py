@@ -63,7 +63,7 @@ def cmd_mjcf(args) -> int:
     import mujoco
 
     from mjrace.tracks.mjcf import export_track_mjcf
-    from mjrace.vehicle.callback import suspended
+    from mjrace.mjutil import suspended
 
     track = _load(args)
     path = export_track_mjcf(track, args.out)

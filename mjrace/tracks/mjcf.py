@@ -43,6 +43,7 @@ from mjrace.collision import (
     WALL_CONTYPE,
 )
 from mjrace.errors import TrackError
+from mjrace.mjutil import compile_spec  # a World's callback must be off to compile
 from mjrace.tracks.track import Track
 
 RGBA = tuple[float, float, float, float]
@@ -593,7 +594,6 @@ def export_track_mjcf(track: Track, out_dir: str | Path,
         raise TrackError(f"cannot create output directory {out}: {exc}") from None
     files: dict[str, bytes] = {}
     spec = build_track_spec(track, config, mesh_files=files)
-    from mjrace.vehicle.callback import compile_spec  # a World's callback must be off to compile
 
     compile_spec(spec)
     xml = spec.to_xml()

@@ -7,8 +7,8 @@ stepped, so a dict keyed by its ``id()`` finds it) and does nothing for unregist
 register on build and unregister on ``close()`` or when garbage collected (``weakref.finalize``),
 so dropped worlds leave nothing behind and many worlds can share a process.
 
-Compiling a model while a Python callback is set fails in MuJoCo; :func:`compile_spec` and
-:func:`suspended` clear it around the compile and restore it after.
+Compiling a model while a Python callback is set fails in MuJoCo; :func:`mjrace.mjutil.compile_spec`
+and :func:`mjrace.mjutil.suspended` clear it around the compile and restore it after.
 
 Speed: the forces are computed in scalar :mod:`math` on Python floats, read from and written
 to MjData's memory with precompiled :class:`struct.Struct` (body axes from ``xmat``); the
@@ -18,10 +18,9 @@ more (measured in ``bench/car.py`` and docs/vehicle.md).
 
 from __future__ import annotations
 
-import contextlib
 import struct
 import weakref
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 
 import mujoco
 
@@ -145,20 +144,3 @@ def finalizer(owner: object, key: int, forces: TireForces) -> weakref.finalize:
 def registered_count() -> int:
     """How many MjData have tire forces registered (for leak tests)."""
     return len(_REGISTRY)
-
-
-@contextlib.contextmanager
-def suspended() -> Iterator[None]:
-    """Clear the process-global control callback for the duration (compiles need that)."""
-    previous = mujoco.get_mjcb_control()
-    mujoco.set_mjcb_control(None)
-    try:
-        yield
-    finally:
-        mujoco.set_mjcb_control(previous)
-
-
-def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
-    """``spec.compile()`` with the control callback cleared around it."""
-    with suspended():
-        return spec.compile()

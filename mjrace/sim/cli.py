@@ -1,4 +1,8 @@
-"""``mjrace car ...``: list, show, validate the cars, run the step study, plot tire curves."""
+"""``mjrace car ...``: list, show, validate the cars, run the step study, plot tire curves.
+
+The command group lives in the sim layer because validating a car builds a MuJoCo
+:class:`~mjrace.sim.world.World` (the vehicle layer below it never imports the sim).
+"""
 
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ def _cars(args: argparse.Namespace) -> list[str]:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from mjrace.vehicle.validate import validate_car
+    from mjrace.sim.validate import validate_car
 
     if args.physics_dt is not None and not args.physics_dt > 0:
         raise ConfigError(f"--physics-dt must be positive, got {args.physics_dt}")
@@ -35,7 +39,7 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from mjrace.vehicle.validate import step_study
+    from mjrace.sim.validate import step_study
 
     out = [step_study(c) for c in _cars(args)]
     print(json.dumps(out, indent=2))

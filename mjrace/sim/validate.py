@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from mjrace.sim.world import World
 from mjrace.vehicle import dynamics
 from mjrace.vehicle.params import CarParams, load_car
 
@@ -108,8 +109,6 @@ def mujoco_trajectory(
     physics_dt: float | None = None, t_s: float = 1.0,
 ) -> np.ndarray:  # fmt: skip
     """The MuJoCo car on flat ground: states ``(N + 1, 6)`` at the control steps."""
-    from mjrace.sim.world import World
-
     with World(None, [p], physics_dt=physics_dt, control_dt=cfg.control_dt, t_s=t_s) as w:
         out = np.empty((len(acts) + 1, 6))
         out[0] = w.reset(poses=pose[None])[0]
@@ -143,8 +142,6 @@ def validate_car(
     """Run the four manoeuvres for ``car``; a JSON-ready report with ``passed``."""
     cfg = cfg or ValidationConfig()
     p = load_car(car)
-    from mjrace.sim.world import World
-
     with World(None, [p], physics_dt=physics_dt, control_dt=cfg.control_dt) as w:
         used_dt = w.physics_dt
     rows = {}
