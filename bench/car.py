@@ -19,8 +19,8 @@ import time
 import mujoco
 import numpy as np
 
-from mjrace.sim.world import World
 from mjrace.mjutil import suspended
+from mjrace.sim.world import World
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.dynamics import _body_forces_np
 

@@ -17,8 +17,15 @@ import json
 import statistics
 import time
 
-from mjrace.control.game import Game, GameConfig, PlannerLimits, PlayerState, oval_lane_grid
-from mjrace.control.mcts import MCTSConfig, search
+from mjrace.planner import (
+    Game,
+    GameConfig,
+    MCTSConfig,
+    PlannerLimits,
+    PlayerState,
+    oval_lane_grid,
+    search,
+)
 
 
 def main() -> None:

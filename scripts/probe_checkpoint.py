@@ -25,9 +25,9 @@ import numpy as np
 def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, solo: bool, seed: int) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from mjrace.agents.policy import CheckpointError
     from mjrace.tracks.registry import track_names
     from mjrace.train.config import load_method_config
-    from mjrace.train.policy_agent import CheckpointError
     from mjrace.train.trainer import _load, _make_env, read_latest
 
     cfg = load_method_config(run / "config.yaml")

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import mjrace  # noqa: F401  (registers the environments)
-from mjrace.envs.core import OBS_FIELDS
-from mjrace.envs.reward import TERMS
 from mjrace.errors import ConfigError
+from mjrace.task.observation import OBS_FIELDS
+from mjrace.task.reward import TERMS
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from helpers import wall_contact
 
-from mjrace.control.agent import AgentContext, AgentObservation, make_agent
+from mjrace.agents import make_agent
+from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.control.hierarchical import HierarchicalAgent
 from mjrace.control.lqr import LQRAgent
 from mjrace.control.offset_path import (

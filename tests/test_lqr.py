@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjrace.control.agent import AgentContext, AgentObservation, make_agent
+from mjrace.agents import make_agent
+from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.control.lqr import GainSchedule, LQRAgent, LQRConfig, discretise, error_model
 from mjrace.errors import ConfigError
 from mjrace.vehicle import load_car

@@ -9,16 +9,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mjrace.control.game import (
+from mjrace.errors import ConfigError, UnknownNameError
+from mjrace.planner import (
     ArrayLaneGrid,
     Game,
     GameConfig,
+    MCTSConfig,
     PlannerLimits,
     PlayerState,
     oval_lane_grid,
+    search,
 )
-from mjrace.control.mcts import MCTSConfig, search
-from mjrace.errors import ConfigError, UnknownNameError
 
 GRID = oval_lane_grid(length=200.0, n_checkpoints=40, n_lanes=5)
 K = 40

@@ -8,10 +8,15 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mjrace.control.game import GameConfig, PlannerLimits, oval_lane_grid
-from mjrace.control.mcts import MCTSConfig
-from mjrace.control.planner import HighLevelPlanner, PlannerConfig
 from mjrace.errors import ConfigError
+from mjrace.planner import (
+    GameConfig,
+    HighLevelPlanner,
+    MCTSConfig,
+    PlannerConfig,
+    PlannerLimits,
+    oval_lane_grid,
+)
 
 GRID = oval_lane_grid(length=200.0, n_checkpoints=40, n_lanes=5, width=10.0)
 K, L = 40, 5

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjrace.control.agent import AgentContext, AgentObservation, agent_names, make_agent
+from mjrace.agents import agent_names, make_agent
+from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.control.pure_pursuit import PurePursuitAgent, PurePursuitConfig
 from mjrace.errors import ConfigError
 

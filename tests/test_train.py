@@ -250,7 +250,7 @@ def test_resume_continues_exactly(tiny_run, tmp_path: Path) -> None:
 def test_corrupt_checkpoint_clear_error(tiny_run, tmp_path: Path) -> None:
     import shutil
 
-    from mjrace.train.policy_agent import CheckpointError
+    from mjrace.agents.policy import CheckpointError
     from mjrace.train.trainer import train
 
     src, _ = tiny_run
@@ -266,10 +266,10 @@ def test_corrupt_checkpoint_clear_error(tiny_run, tmp_path: Path) -> None:
 
 
 def test_policy_agent_own_observation(tiny_run) -> None:
+    from mjrace.agents.policy import PolicyAgent
     from mjrace.control.agent import AgentContext, AgentObservation
-    from mjrace.envs.config import make_config
-    from mjrace.envs.core import RaceCore
-    from mjrace.train.policy_agent import PolicyAgent
+    from mjrace.task.config import make_config
+    from mjrace.task.core import RaceCore
 
     out, _ = tiny_run
     agent = PolicyAgent.from_file(out / "policy.zip", name="ours")
@@ -291,7 +291,7 @@ def test_policy_agent_own_observation(tiny_run) -> None:
 
 
 def test_corrupt_policy_file(tmp_path: Path) -> None:
-    from mjrace.train.policy_agent import CheckpointError, PolicyAgent
+    from mjrace.agents.policy import CheckpointError, PolicyAgent
 
     p = tmp_path / "ours.zip"
     p.write_bytes(b"\x00" * 10)
@@ -318,9 +318,10 @@ def test_cli_exits_2_on_bad_input(tmp_path: Path, capsys) -> None:
 def test_shipped_policy_drives_forward(method: str) -> None:
     """Each shipped policy loads by its agent name, matches its method's observation, and drives:
     from the grid of a held-out test track it makes progress in 3 s of race time."""
-    from mjrace.control.agent import AgentContext, AgentObservation, make_agent
-    from mjrace.envs.config import make_config
-    from mjrace.envs.core import RaceCore
+    from mjrace.agents import make_agent
+    from mjrace.control.agent import AgentContext, AgentObservation
+    from mjrace.task.config import make_config
+    from mjrace.task.core import RaceCore
 
     agent = make_agent(method)
     # the checkpoint of a 2M-step run chosen on the validation tracks (from half the run on)
@@ -342,8 +343,8 @@ def test_shipped_policy_drives_forward(method: str) -> None:
 def test_shipped_policy_is_the_one_its_selection_chose(method: str) -> None:
     """assets/policies/<name>.selection.json: validation races only, the chosen candidate has the
     most wins (then laps), and the shipped file holds that candidate's step count."""
+    from mjrace.agents.policy import POLICY_DIR, read_policy_file
     from mjrace.tracks.registry import SPECS
-    from mjrace.train.policy_agent import POLICY_DIR, read_policy_file
 
     sel = json.loads((POLICY_DIR / f"{method}.selection.json").read_text())
     assert sel["tracks"] and all(SPECS[t].group == "val" for t in sel["tracks"])
@@ -358,9 +359,9 @@ def test_a_policy_file_races_by_its_path(tmp_path: Path, capsys) -> None:
     policy.zip), and a missing file is an unknown agent (exit 2)."""
     import shutil
 
+    from mjrace.agents import is_agent, make_agent
+    from mjrace.agents.policy import POLICY_DIR
     from mjrace.cli import main
-    from mjrace.control.agent import is_agent, make_agent
-    from mjrace.train.policy_agent import POLICY_DIR
 
     pol = tmp_path / "my_run_policy.zip"
     shutil.copyfile(POLICY_DIR / "e2e.zip", pol)
@@ -380,11 +381,11 @@ def test_a_policy_file_races_by_its_path(tmp_path: Path, capsys) -> None:
 def test_policy_agent_backs_out_when_stuck_unless_disabled(enabled: bool) -> None:
     """A policy that stands still (actor -> zeros) gets the shared reverse-out manoeuvre after
     the grace and stuck times; with recovery disabled the bare policy's action is returned."""
+    from mjrace.agents.policy import POLICY_DIR, PolicyAgent, read_policy_file
     from mjrace.control.agent import AgentContext, AgentObservation
     from mjrace.control.recovery import RecoveryConfig
-    from mjrace.envs.config import make_config
-    from mjrace.envs.core import RaceCore
-    from mjrace.train.policy_agent import POLICY_DIR, PolicyAgent, read_policy_file
+    from mjrace.task.config import make_config
+    from mjrace.task.core import RaceCore
 
     meta, _ = read_policy_file(POLICY_DIR / "e2e.zip")
     rc = RecoveryConfig(enabled=enabled)
@@ -408,7 +409,7 @@ def test_policy_agent_backs_out_when_stuck_unless_disabled(enabled: bool) -> Non
 
 
 def test_training_evaluation_races_cover_both_start_sides() -> None:
-    from mjrace.control.agent import make_agent
+    from mjrace.agents import make_agent
     from mjrace.train.callbacks import EVAL_FIELDS, evaluation_races
 
     rows = evaluation_races(lambda: make_agent("pure-pursuit"), "pure-pursuit", ["oval"],

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from mjrace.cli import main
-from mjrace.vehicle import car_names, load_car
 from mjrace.sim.validate import (
     MANEUVERS,
     ValidationConfig,
@@ -18,6 +17,7 @@ from mjrace.sim.validate import (
     reference_trajectory,
     validate_car,
 )
+from mjrace.vehicle import car_names, load_car
 
 
 def test_h2h_follows_reference_on_all_maneuvers() -> None:

@@ -7,20 +7,18 @@ holds both the privileged simulator state (for classical controllers) and the en
 observation vector (for learned policies). The action is ``[throttle d, steering]`` in
 ``[-1, 1]``; steering is scaled by the car's ``delta_max``.
 
-Agents are made by name through :func:`make_agent`; a module that defines an agent registers a
-factory with :func:`register_agent`.
+Agents are made by name through :func:`mjrace.agents.make_agent`; the registry lives in
+:mod:`mjrace.agents`, above both the classical agents here and the learned ones, so that this
+layer never imports the layers above it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
-
-from mjrace.errors import UnknownNameError
 
 
 @dataclass
@@ -89,79 +87,6 @@ class Agent(Protocol):
     def reset(self, context: AgentContext, seed: int | None = None) -> None: ...
 
     def act(self, observation: AgentObservation) -> np.ndarray: ...
-
-
-AgentFactory = Callable[..., Agent]
-_REGISTRY: dict[str, AgentFactory] = {}
-_DESCRIPTIONS: dict[str, str] = {}
-
-
-def register_agent(name: str, description: str = "") -> Callable[[AgentFactory], AgentFactory]:
-    """Decorator registering an agent factory under ``name`` (used by the CLI and the envs)."""
-
-    def deco(factory: AgentFactory) -> AgentFactory:
-        _REGISTRY[name] = factory
-        doc_lines = (factory.__doc__ or "").strip().splitlines()
-        _DESCRIPTIONS[name] = description or (doc_lines[0] if doc_lines else "")
-        return factory
-
-    return deco
-
-
-def _load_builtin_agents() -> None:
-    """Import the modules that register the built-in agents (lazily, to keep imports light)."""
-    import importlib
-
-    for module in (
-        "mjrace.control.pure_pursuit",
-        "mjrace.control.lqr",
-        "mjrace.control.hierarchical",
-        "mjrace.train.policy_agent",
-    ):
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-
-
-def agent_names() -> list[str]:
-    """Names of every registered agent, sorted."""
-    _load_builtin_agents()
-    return sorted(_REGISTRY)
-
-
-def agent_descriptions() -> dict[str, str]:
-    """One line describing each registered agent."""
-    _load_builtin_agents()
-    return dict(sorted(_DESCRIPTIONS.items()))
-
-
-def is_policy_file(name: str) -> bool:
-    """True when ``name`` is the path of an existing policy zip (a training run's ``policy.zip``
-    or a checkpoint exported the same way), which :func:`make_agent` accepts as an agent."""
-    import os
-
-    return name.endswith(".zip") and os.path.isfile(name)
-
-
-def is_agent(name: str) -> bool:
-    """True for a registered agent name or a policy file path."""
-    _load_builtin_agents()
-    return name in _REGISTRY or is_policy_file(name)
-
-
-def make_agent(name: str, **kwargs: Any) -> Agent:
-    """Build the agent registered as ``name``, or the PPO policy in the zip file ``name``; an
-    unknown name lists the valid ones."""
-    _load_builtin_agents()
-    if name not in _REGISTRY and is_policy_file(name):
-        from mjrace.train.policy_agent import PolicyAgent
-
-        return PolicyAgent.from_file(name, name=name)
-    if name not in _REGISTRY:
-        raise UnknownNameError(f"unknown agent {name!r}; valid agents: {', '.join(sorted(_REGISTRY))}")
-    return _REGISTRY[name](**kwargs)
 
 
 def clip_action(action: ArrayLike) -> np.ndarray:

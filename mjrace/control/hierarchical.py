@@ -1,6 +1,6 @@
 """``mcts-lqr``: the paper's classical baseline, the MCTS plan tracked by the LQR.
 
-The agent keeps its own high-level planner (:func:`~mjrace.control.planner_targets.build_planner`,
+The agent keeps its own high-level planner (:func:`~mjrace.control.targets.build_planner`,
 raceline objective) on equally spaced checkpoints of the track, replans whenever it passes one
 (against the nearest rival), and hands the planned target, the lane centre offset and the speed at
 the next checkpoint, to a low-level tracker (``lqr``) through ``AgentObservation.target``.
@@ -14,15 +14,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjrace.control.agent import AgentContext, AgentObservation, make_agent, register_agent
+from mjrace.control.agent import Agent, AgentContext, AgentObservation
+from mjrace.control.lqr import LQRAgent
 from mjrace.control.offset_path import (
     OffsetPath,
     OffsetPathConfig,
     raceline_speeds,
     smoothstep_deviation,
 )
-from mjrace.control.planner import HighLevelPlanner
-from mjrace.control.planner_targets import build_planner, planner_target
+from mjrace.control.pure_pursuit import PurePursuitAgent
+from mjrace.control.targets import build_planner, planner_target
+from mjrace.errors import ConfigError
+from mjrace.planner.high_level import HighLevelPlanner
+from mjrace.raceline import compute_raceline
+
+#: The low-level trackers a hierarchical agent can hand its targets to, by name.
+TRACKERS: dict[str, type[Agent]] = {"lqr": LQRAgent, "pure-pursuit": PurePursuitAgent}
 
 
 @dataclass(frozen=True)
@@ -31,7 +38,7 @@ class HierarchicalConfig:
 
     Attributes:
         objective: planner objective, ``"raceline"`` (ours) or ``"min_time"`` (Thakkar et al.).
-        low_level: agent name of the tracker that follows the planned targets.
+        low_level: the tracker that follows the planned targets, a name of :data:`TRACKERS`.
         n_lanes: lanes per checkpoint.
         checkpoint_spacing_m: checkpoint spacing when the race does not provide its own.
         iterations: MCTS iterations per decision.
@@ -61,7 +68,9 @@ class HierarchicalAgent:
 
     def __init__(self, config: HierarchicalConfig | None = None, **overrides) -> None:
         self.config = dataclasses.replace(config or HierarchicalConfig(), **overrides)
-        self.tracker = make_agent(self.config.low_level)
+        if self.config.low_level not in TRACKERS:
+            raise ConfigError(f"unknown low-level tracker {self.config.low_level!r}; valid: {', '.join(TRACKERS)}")
+        self.tracker = TRACKERS[self.config.low_level]()
         self.planner: HighLevelPlanner | None = None
         self._s: np.ndarray | None = None
         self._progress: np.ndarray | None = None
@@ -71,8 +80,6 @@ class HierarchicalAgent:
         core = context.extras.get("core")
         track, raceline = context.track, context.raceline
         if raceline is None:
-            from mjrace.raceline import compute_raceline
-
             raceline = compute_raceline(track, car=context.car)
         n_cp = core.race.n_checkpoints if core is not None else max(
             4, int(round(track.length / cfg.checkpoint_spacing_m))
@@ -202,8 +209,3 @@ class HierarchicalAgent:
     @property
     def illegal_lane_changes(self) -> int:
         return 0 if self.planner is None else self.planner.illegal_lane_changes
-
-
-@register_agent("mcts-lqr", "the paper's classical baseline: MCTS plan (raceline objective) tracked by LQR")
-def _mcts_lqr(**kwargs) -> HierarchicalAgent:
-    return HierarchicalAgent(**kwargs)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-from mjrace.control.agent import AgentContext, AgentObservation, clip_action, register_agent
+from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
@@ -181,7 +181,6 @@ class GainSchedule:
         return K, float(d), float(e2)
 
 
-@register_agent("lqr", "discrete LQR tracker of the racing line or a planner lane (eq. 2)")
 class LQRAgent:
     """Discrete LQR tracker of the racing line (or a planner lane) with a PI speed loop."""
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mjrace.control.agent import AgentContext, AgentObservation, clip_action, register_agent
+from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import (
     FallbackSpeedConfig,
@@ -77,7 +77,6 @@ class PurePursuitConfig:
             )
 
 
-@register_agent("pure-pursuit", "pure-pursuit follower of the racing line with its speed profile")
 class PurePursuitAgent:
     """Pure pursuit on the racing line (centerline without one; a planner lane when set)."""
 

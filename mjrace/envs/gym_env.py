@@ -16,9 +16,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mjrace.control.agent import Agent, AgentContext, AgentObservation, make_agent
-from mjrace.envs.config import EnvConfig, make_config
-from mjrace.envs.core import OBS_FIELDS, RaceCore
+from mjrace.agents import make_agent
+from mjrace.control.agent import Agent, AgentContext, AgentObservation
+from mjrace.task.config import EnvConfig, make_config
+from mjrace.task.core import RaceCore
+from mjrace.task.observation import OBS_FIELDS
 
 OpponentSpec = str | Agent | Callable[[AgentObservation], Any] | None
 
@@ -36,9 +38,9 @@ class RaceEnv(gym.Env):
     ``info["actions_clipped"]``; NaN/inf or a wrong shape raises ``ValueError``.
 
     **Observation space** ``Box(-clip, clip, (9 + n_rays,))``, float32, see
-    :mod:`mjrace.envs.core` for the table (``OBS_FIELDS`` then the lidar rays, leftmost first).
+    :mod:`mjrace.task.core` for the table (``OBS_FIELDS`` then the lidar rays, leftmost first).
 
-    **Rewards**: the sum of the terms of :mod:`mjrace.envs.reward` (target checkpoint, time,
+    **Rewards**: the sum of the terms of :mod:`mjrace.task.reward` (target checkpoint, time,
     swerve, wall, opponent, brake/slip, CBF constraint, progress); each term is in
     ``info["reward_terms"]`` and every weight is a field of ``RewardConfig`` (``reward={...}``).
 
@@ -49,11 +51,11 @@ class RaceEnv(gym.Env):
     **Arguments**: ``render_mode`` (``"rgb_array"`` or ``None``), ``opponent`` (an agent name
     such as ``"pure-pursuit"``, an :class:`~mjrace.control.agent.Agent`, a callable
     ``f(AgentObservation) -> action``, or ``None`` for a time trial), ``config`` (an
-    :class:`~mjrace.envs.config.EnvConfig`) and keyword overrides of its fields (``track``,
+    :class:`~mjrace.task.config.EnvConfig`) and keyword overrides of its fields (``track``,
     ``car``, ``reward={...}``, ``race={...}``, ...).
 
     **Attributes** as in Gymnasium's MuJoCo environments: ``model``, ``data``, ``dt`` (control
-    period), plus ``core`` (the :class:`~mjrace.envs.core.RaceCore`), ``track``, ``raceline``.
+    period), plus ``core`` (the :class:`~mjrace.task.core.RaceCore`), ``track``, ``raceline``.
 
     **Version history**: v0 — first release.
     """

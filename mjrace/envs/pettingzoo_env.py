@@ -2,7 +2,7 @@
 
 Each agent has the observation, action and reward of the single-agent environment
 (:class:`~mjrace.envs.gym_env.RaceEnv`), computed for its own car by the shared
-:class:`~mjrace.envs.core.RaceCore`. An agent leaves ``agents`` when its race ends.
+:class:`~mjrace.task.core.RaceCore`. An agent leaves ``agents`` when its race ends.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from mjrace.envs.config import EnvConfig, make_config
-from mjrace.envs.core import RaceCore
+from mjrace.task.config import EnvConfig, make_config
+from mjrace.task.core import RaceCore
 
 
 class RaceParallelEnv(ParallelEnv):

@@ -17,10 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from mjrace.control.agent import AgentContext, AgentObservation, make_agent
-from mjrace.envs.config import EnvConfig, make_config
-from mjrace.envs.core import RaceCore
+from mjrace.agents import make_agent
+from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.errors import ConfigError, MjraceError
+from mjrace.task.config import EnvConfig, make_config
+from mjrace.task.core import RaceCore
 
 #: Keys of each car's entry in the JSON results (the issue's contract).
 RESULT_KEYS = (
@@ -52,7 +53,7 @@ class RaceSetup:
         lane_change_range_m: a lane change on a straight is illegal only while another car is
             within this distance along the track (the rule is about blocking; alone, a car
             changes lanes freely).
-        env_overrides: further :class:`~mjrace.envs.config.EnvConfig` overrides.
+        env_overrides: further :class:`~mjrace.task.config.EnvConfig` overrides.
     """
 
     track: str = "test-0"

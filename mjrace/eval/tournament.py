@@ -38,7 +38,7 @@ class TournamentConfig:
         car: vehicle parameter set of every car.
         seed: base seed; race ``k`` of a pair on a track uses ``seed + k``.
         swap_sides: alternate which agent is car 0 between consecutive races of a pair.
-        env_overrides: further :class:`~mjrace.envs.config.EnvConfig` overrides of every race.
+        env_overrides: further :class:`~mjrace.task.config.EnvConfig` overrides of every race.
         workers: processes racing side by side (:func:`mjrace.eval.parallel.run_jobs`); the
             races and their results do not depend on it, only the order of ``races.jsonl``.
     """

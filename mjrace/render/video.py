@@ -18,7 +18,7 @@ from mjrace.render.frames import (
 
 
 class RaceRecorder:
-    """Captures frames of a running :class:`~mjrace.envs.core.RaceCore` into an mp4 file.
+    """Captures frames of a running :class:`~mjrace.task.core.RaceCore` into an mp4 file.
 
     Args:
         core: the race being run.

@@ -357,7 +357,7 @@ class World:
         one control step. A diverging simulation sets :attr:`diverged` instead of raising.
 
         ``validated=True`` skips the shape/finiteness checks and the clipping, for callers that
-        already did both (the environments' :class:`~mjrace.envs.core.RaceCore`)."""
+        already did both (the environments' :class:`~mjrace.task.core.RaceCore`)."""
         if validated:
             a = cast(np.ndarray, actions)  # validated callers pass the (n_cars, 2) array
         else:

@@ -39,7 +39,7 @@ def load(
     Args:
         task_kwargs: keyword arguments of the task function (e.g. ``random`` seed, ``opponent``).
         environment_kwargs: environment configuration overrides (fields of
-            :class:`~mjrace.envs.config.EnvConfig`, e.g. ``{"reward": {"k_time": 1.0}}``).
+            :class:`~mjrace.task.config.EnvConfig`, e.g. ``{"reward": {"k_time": 1.0}}``).
     """
     if domain_name not in _DOMAINS:
         raise UnknownNameError(f"unknown domain {domain_name!r}; valid: {sorted(_DOMAINS)}")

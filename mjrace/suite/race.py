@@ -2,7 +2,7 @@
 
 The observation is a dict of named arrays (``velocity`` (3,), ``frenet`` (2,), ``opponent`` (2,),
 ``target`` (2,), ``lidar`` (n_rays,)), the same normalised quantities as the Gymnasium
-observation (:mod:`mjrace.envs.core`); the action is ``[throttle, steering]`` in [-1, 1]; the
+observation (:mod:`mjrace.task.core`); the action is ``[throttle, steering]`` in [-1, 1]; the
 reward is the paper's (its bounds are in the reward spec); the discount is 0 when the race ends
 and 1 otherwise (also at the time limit, which is a truncation).
 """
@@ -17,7 +17,7 @@ import numpy as np
 from dm_control.utils import containers
 from dm_env import specs
 
-from mjrace.envs.reward import reward_bounds
+from mjrace.task.reward import reward_bounds
 
 SUITE = containers.TaggedTasks()
 
@@ -31,7 +31,7 @@ class RaceTask(dm_env.Environment):
     Args:
         opponent: opponent agent name or object (``None``: time trial).
         random: seed of the episode sequence (an int) or ``None``.
-        environment_kwargs: :class:`~mjrace.envs.config.EnvConfig` overrides.
+        environment_kwargs: :class:`~mjrace.task.config.EnvConfig` overrides.
     """
 
     def __init__(self, opponent=None, random: int | None = None, environment_kwargs: dict | None = None):

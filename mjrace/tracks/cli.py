@@ -62,8 +62,8 @@ def cmd_check(args) -> int:
 def cmd_mjcf(args) -> int:
     import mujoco
 
-    from mjrace.tracks.mjcf import export_track_mjcf
     from mjrace.mjutil import suspended
+    from mjrace.tracks.mjcf import export_track_mjcf
 
     track = _load(args)
     path = export_track_mjcf(track, args.out)

@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from mjrace.envs.reward import TERMS
 from mjrace.sim.race import EndReason
+from mjrace.task.reward import TERMS
 
 if TYPE_CHECKING:
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
@@ -187,7 +187,7 @@ class CheckpointCallback(BaseCallback):
         return True
 
     def snapshot(self) -> None:
-        from mjrace.train.policy_agent import export_policy
+        from mjrace.agents.policy import export_policy
 
         t = self.model.num_timesteps
         vn = self.model.get_vec_normalize_env()
@@ -201,7 +201,7 @@ class CheckpointCallback(BaseCallback):
 
     def save(self) -> Path:
         """Write a complete checkpoint and then point ``latest.json`` at it."""
-        from mjrace.train.policy_agent import export_policy
+        from mjrace.agents.policy import export_policy
 
         t = self.model.num_timesteps
         model_p = self.dir / f"ckpt_{t:09d}.zip"
@@ -231,7 +231,7 @@ EVAL_FIELDS = [
 def evaluation_races(agent_factory, opponent: str, tracks: list[str], races_per_track: int,
                      laps: int, steps: int = 0, t_s: float = 1.0) -> list[dict]:
     """Race the agent made by ``agent_factory()`` against ``opponent``; one row per race."""
-    from mjrace.control.agent import register_agent
+    from mjrace.agents import register_agent
     from mjrace.eval.race_runner import RaceSetup, alternating_side, run_race
 
     name = "__training__"
@@ -285,7 +285,7 @@ class EvalCallback(BaseCallback):
         return True
 
     def evaluate(self) -> list[dict]:
-        from mjrace.train.policy_agent import PolicyAgent
+        from mjrace.agents.policy import PolicyAgent
 
         ev = self.cfg.evaluation
         model = self.model

@@ -197,7 +197,7 @@ class MethodConfig:
     Attributes:
         method: the method's name (the agent name of the trained policy).
         description: one line.
-        env: :class:`~mjrace.envs.config.EnvConfig` overrides of the training environments
+        env: :class:`~mjrace.task.config.EnvConfig` overrides of the training environments
             (observation reference, target source, CBF shield, race rules, reward weights).
         curriculum: the t_s schedule.
         ppo: PPO hyperparameters.
@@ -220,8 +220,8 @@ class MethodConfig:
     source: str = ""
 
     def env_config(self, **extra: Any):
-        """The training :class:`~mjrace.envs.config.EnvConfig` (plus ``extra`` overrides)."""
-        from mjrace.envs.config import make_config
+        """The training :class:`~mjrace.task.config.EnvConfig` (plus ``extra`` overrides)."""
+        from mjrace.task.config import make_config
 
         return make_config(None, **_merge(self.env, extra))
 
@@ -306,7 +306,7 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
 
 
 def _check(cfg: MethodConfig, source: str) -> None:
-    from mjrace.envs.config import make_config
+    from mjrace.task.config import make_config
 
     def bad(key: str, msg: str) -> ConfigError:
         return ConfigError(f"{source}: key '{key}' {msg}")

@@ -16,7 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mjrace.envs.reward import TERMS
+from mjrace.task.reward import TERMS
 
 
 class TrainingEnv(gym.Wrapper):

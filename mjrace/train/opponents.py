@@ -102,7 +102,7 @@ class PoolOpponent:
     name = "pool"
 
     def __init__(self, config: PoolConfig) -> None:
-        from mjrace.control.agent import agent_names, make_agent
+        from mjrace.agents import agent_names, make_agent
 
         self.config = config
         known = set(agent_names())
@@ -115,7 +115,7 @@ class PoolOpponent:
 
     def set_snapshots(self, paths: list[str]) -> int:
         """Use the policy snapshot files ``paths`` (newest last); returns how many are loaded."""
-        from mjrace.train.policy_agent import PolicyAgent
+        from mjrace.agents.policy import PolicyAgent
 
         paths = list(paths)[-self.config.max_snapshots:]
         if paths != self.snapshot_paths:

@@ -79,7 +79,7 @@ def candidates(run: Path, cfg: SelectionConfig) -> list[tuple[str, int]]:
     """``(policy file relative to the run, steps)`` of the candidates, oldest first; the final
     policy last. A run still training (fewer steps than its ``run.json`` total) is refused: its
     ``policy.zip`` changes at every checkpoint."""
-    from mjrace.train.policy_agent import read_policy_file
+    from mjrace.agents.policy import read_policy_file
 
     final = run / "policy.zip"
     run_json = run / "run.json"
@@ -101,7 +101,7 @@ def candidates(run: Path, cfg: SelectionConfig) -> list[tuple[str, int]]:
 
 def _race_candidate(run: str, name: str, steps: int, cfg: SelectionConfig, tracks: list[str]) -> list[dict]:
     """All validation races of one candidate (runs in a worker process)."""
-    from mjrace.control.agent import make_agent
+    from mjrace.agents import make_agent
     from mjrace.train.callbacks import evaluation_races
 
     path = str(Path(run) / name)
@@ -126,7 +126,7 @@ def select_checkpoint(run: str | os.PathLike, cfg: SelectionConfig | None = None
                       on_candidate: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Race the candidates of ``run`` (resuming), choose the best, copy it to
     ``RUN/policy_val_best.zip``; returns the summary."""
-    from mjrace.control.agent import is_agent
+    from mjrace.agents import is_agent
     from mjrace.eval.parallel import run_jobs
     from mjrace.eval.race_runner import write_json_atomic
     from mjrace.train.callbacks import EVAL_FIELDS, read_csv, write_csv_atomic

@@ -24,9 +24,9 @@ from typing import Any
 
 import yaml
 
+from mjrace.agents.policy import CheckpointError
 from mjrace.errors import MjraceError
 from mjrace.train.config import MethodConfig, load_method_config
-from mjrace.train.policy_agent import CheckpointError
 
 
 def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int, solo: bool = False):
@@ -138,7 +138,8 @@ def train(
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from mjrace.control.agent import agent_names
+    from mjrace.agents import agent_names
+    from mjrace.agents.networks import TanhMeanPolicy, policy_kwargs
     from mjrace.train.callbacks import (
         CheckpointCallback,
         EvalCallback,
@@ -146,13 +147,12 @@ def train(
         StatsCallback,
     )
     from mjrace.train.curriculum import CurriculumCallback, Schedule
-    from mjrace.train.policies import TanhMeanPolicy, policy_kwargs
 
     # Load now what the periodic evaluation races use (the environments' core, the agents, the
     # race runner), so that a run never mixes versions of the code: imported lazily at the first
     # evaluation, a file edited after the start met older modules already loaded (an
     # evaluation then crashed with a signature mismatch).
-    for module in ("mjrace.envs.core", "mjrace.eval.race_runner", "mjrace.train.policy_agent"):
+    for module in ("mjrace.task.core", "mjrace.eval.race_runner", "mjrace.agents.policy"):
         importlib.import_module(module)
 
     cfg = load_method_config(method, overrides)

@@ -1,8 +1,8 @@
 """The high-level planner the agents use: continuous car states in, lane and speed targets out.
 
-:class:`HighLevelPlanner` builds the discrete game (:mod:`mjrace.control.game`) once from a lane
+:class:`HighLevelPlanner` builds the discrete game (:mod:`mjrace.planner.game`) once from a lane
 grid and the cars' limits, maps each car's continuous state ``(s, e, v)`` to a discrete state at
-its last passed checkpoint, and runs the MCTS (:mod:`mjrace.control.mcts`) when the ego passes a
+its last passed checkpoint, and runs the MCTS (:mod:`mjrace.planner.mcts`) when the ego passes a
 checkpoint; between checkpoints it returns the cached plan. The target for the low-level
 controller is the lane centre offset ``e`` and the speed-bin mid-point of the planned state at
 the next checkpoint.
@@ -21,9 +21,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mjrace.control.game import Game, GameConfig, LaneGridLike, PlannerLimits, PlayerState
-from mjrace.control.mcts import MCTSConfig, SearchResult, search
 from mjrace.errors import ConfigError
+from mjrace.planner.game import Game
+from mjrace.planner.grid import LaneGridLike
+from mjrace.planner.mcts import MCTSConfig, SearchResult, search
+from mjrace.planner.rules import GameConfig, PlannerLimits
+from mjrace.planner.state import PlayerState
 
 
 @dataclass
@@ -64,7 +67,7 @@ class HighLevelPlanner:
     """MCTS checkpoint planner for one ego car against one opponent.
 
     Args:
-        lane_grid: the lane grid of the track (:class:`mjrace.control.game.LaneGridLike`).
+        lane_grid: the lane grid of the track (:class:`mjrace.planner.grid.LaneGridLike`).
         limits: the ego car's limits (e.g. ``PlannerLimits.from_car(car_params)``).
         config: planner settings.
         opponent_limits: the opponent car's limits (default: the same as the ego's).

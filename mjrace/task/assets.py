@@ -9,20 +9,20 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Any
 
+from mjrace.raceline import compute_raceline
+from mjrace.tracks.registry import load_track
+from mjrace.vehicle import load_car
+
 
 @lru_cache(maxsize=64)
 def track(name_or_path: str, scale: float = 1.0):
     """The track registered as ``name_or_path`` or read from that TUM CSV file."""
-    from mjrace.tracks.registry import load_track
-
     return load_track(name_or_path, scale=scale)
 
 
 @lru_cache(maxsize=16)
 def car(name_or_path: str):
     """The vehicle parameters named ``name_or_path`` (or read from that file)."""
-    from mjrace.vehicle import load_car
-
     return load_car(name_or_path)
 
 
@@ -31,8 +31,6 @@ _RACELINES: dict[tuple, tuple[Any, Any]] = {}
 
 def raceline(track_obj, car_params, width: float | None = None):
     """The racing line of ``track_obj`` for ``car_params`` (cached per track object and car)."""
-    from mjrace.raceline import compute_raceline
-
     key = (id(track_obj), track_obj.length, getattr(car_params, "name", None), width)
     if key not in _RACELINES:
         _RACELINES[key] = (track_obj, compute_raceline(track_obj, width=width, car=car_params))

@@ -1,12 +1,15 @@
-"""Trained policies as race agents: ``ours``, ``ours-no-cbf``, ``thakkar``, ``e2e``.
+"""Trained policies as race agents, and the policy file they are read from.
 
 A shipped policy is one small zip (``assets/policies/<method>.zip``) with ``meta.json`` (method,
 network sizes, the method's environment overrides, observation normalisation statistics) and
 ``policy.pt`` (the actor's ``state_dict``, no optimiser). :class:`PolicyAgent` computes ITS OWN
-observation with an :class:`~mjrace.envs.core.Observer` built on the race's
-:class:`~mjrace.envs.core.RaceCore` for its method's reference line and target source (so that a
+observation with an :class:`~mjrace.task.observation.Observer` built on the race's
+:class:`~mjrace.task.core.RaceCore` for its method's reference line and target source (so that a
 ``thakkar`` policy sees centerline errors and min-time plans whatever the race's env shows),
 normalises it with the training statistics and returns the deterministic (Tanh mean) action.
+
+torch, gymnasium and stable-baselines3 are imported inside the functions that need them: they
+cost about a second of start-up, and the registry imports this module for every race.
 """
 
 from __future__ import annotations
@@ -17,19 +20,19 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mjrace.control.agent import AgentContext, AgentObservation, register_agent
+from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import wrap_angle
 from mjrace.errors import MjraceError
+from mjrace.task.config import make_config
+from mjrace.task.observation import Observer
 
 if TYPE_CHECKING:
     import torch
-
-    from mjrace.envs.core import Observer
 
 POLICY_DIR = Path(__file__).resolve().parents[2] / "assets" / "policies"
 FORMAT = "mjrace-policy-1"
@@ -76,7 +79,7 @@ class _Actor:
         import torch
         from gymnasium import spaces
 
-        from mjrace.train.policies import TanhMeanPolicy, policy_kwargs
+        from mjrace.agents.networks import TanhMeanPolicy, policy_kwargs
 
         torch.set_num_threads(1)
         net = type("Net", (), meta["network"])
@@ -174,8 +177,6 @@ class PolicyAgent:
         return cls(actor, meta, name)
 
     def _observation_configs(self, index: int):
-        from mjrace.envs.config import make_config
-
         env = dict(self.meta["env"])
         cfg = make_config(None, observation=env.get("observation", {}), target=env.get("target", {}))
         target = cfg.target
@@ -184,8 +185,6 @@ class PolicyAgent:
         return cfg.observation, target
 
     def reset(self, context: AgentContext, seed: int | None = None) -> None:
-        from mjrace.envs.core import Observer
-
         core = context.extras.get("core") if context.extras else None
         if core is None:
             raise MjraceError(f"agent {self.name!r} needs the race core in AgentContext.extras['core']")
@@ -212,26 +211,3 @@ class PolicyAgent:
         if backing is not None:
             return np.clip(np.asarray(backing, dtype=float), -1.0, 1.0)
         return np.clip(np.asarray(self.actor(obs), dtype=float).reshape(2), -1.0, 1.0)
-
-
-def _factory(method: str):
-    def make(path: str | None = None, recovery: bool = True, **_: Any) -> PolicyAgent:
-        rc = RecoveryConfig(enabled=bool(recovery))
-        return PolicyAgent.from_file(path or POLICY_DIR / f"{method}.zip", name=method, recovery=rc)
-
-    make.__doc__ = f"Trained PPO policy of the '{method}' method (assets/policies/{method}.zip)."
-    return make
-
-
-#: The shipped policies: 2M steps (the paper's budget) on the car with its speed limiter, each the
-#: checkpoint its run did best with on the validation tracks (``mjrace select-checkpoint``;
-#: ``assets/policies/<name>.selection.json``).
-_DESCRIPTIONS = {
-    "ours": "PPO + raceline MCTS, racing line in the observation, tire + CBF curriculum (assets/policies/ours.zip)",
-    "ours-no-cbf": "PPO + raceline MCTS, racing line in the observation, tire curriculum only",
-    "thakkar": "Thakkar et al.: PPO + min-time MCTS, no racing line, no curriculum",
-    "e2e": "end-to-end PPO: no planner, no racing line, no curriculum",
-    "ours-no-curriculum": "ablation: ours trained with no curriculum (the real tire from the start, no shield)",
-}
-for _name, _desc in _DESCRIPTIONS.items():
-    register_agent(_name, _desc)(_factory(_name))

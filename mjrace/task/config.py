@@ -11,10 +11,12 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from mjrace.envs.reward import RewardConfig
+from mjrace.control.cbf import CBFConfig
+from mjrace.control.targets import TargetConfig
 from mjrace.errors import ConfigError
 from mjrace.sim.lidar import LidarConfig
 from mjrace.sim.race import RaceConfig
+from mjrace.task.reward import RewardConfig
 
 
 @dataclass(frozen=True)
@@ -49,43 +51,6 @@ class ObservationConfig:
 
 
 @dataclass(frozen=True)
-class TargetConfig:
-    """Where the high-level target (lane, speed) in the observation comes from.
-
-    Attributes:
-        source: ``"raceline"`` (the racing line's offset and speed at the next checkpoint),
-            ``"planner"`` (the MCTS high-level planner) or ``"none"`` (zeros: end-to-end).
-        n_lanes: lanes per checkpoint cross-section for the planner.
-        objective: planner objective, ``"raceline"`` (ours) or ``"min_time"`` (Thakkar et al.).
-        planner_iterations: MCTS iterations per decision (deterministic budget).
-        planner_cars: ``"ego"`` (plan for car 0, the learner; the others follow the racing line's
-            targets) or ``"all"``.
-        straight_kappa: |curvature| (1/m) below which a place counts as a straight.
-    """
-
-    source: str = "raceline"
-    n_lanes: int = 5
-    objective: str = "raceline"
-    planner_iterations: int = 200
-    planner_cars: str = "ego"
-    straight_kappa: float = 0.02
-
-    def __post_init__(self) -> None:
-        if self.source not in ("raceline", "planner", "none"):
-            raise ConfigError(
-                f"TargetConfig.source must be 'raceline', 'planner' or 'none', got {self.source!r}"
-            )
-        if self.planner_cars not in ("ego", "all"):
-            raise ConfigError(f"TargetConfig.planner_cars must be 'ego' or 'all', got {self.planner_cars!r}")
-
-
-def _default_shield():
-    from mjrace.control.cbf import CBFConfig
-
-    return CBFConfig()
-
-
-@dataclass(frozen=True)
 class ShieldConfig:
     """The CBF safety shield inside the environment (DESIGN.md "CBF", paper eq. 5).
 
@@ -98,7 +63,7 @@ class ShieldConfig:
 
     enabled: bool = False
     cars: str = "ego"
-    shield: Any = field(default_factory=_default_shield)
+    shield: CBFConfig = field(default_factory=CBFConfig)
 
     def __post_init__(self) -> None:
         if self.cars not in ("ego", "all"):
@@ -120,7 +85,7 @@ class EnvConfig:
         raceline_width_m: width the racing line keeps clear; ``None``: car width plus margin.
         race: race rules (:class:`~mjrace.sim.race.RaceConfig`).
         lidar: lidar settings (:class:`~mjrace.sim.lidar.LidarConfig`).
-        reward: reward weights (:class:`~mjrace.envs.reward.RewardConfig`).
+        reward: reward weights (:class:`~mjrace.task.reward.RewardConfig`).
         observation: observation content and scales.
         target: high-level target source.
         cbf: the CBF safety shield (off by default; the curriculum turns it on in training).

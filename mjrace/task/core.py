@@ -1,9 +1,10 @@
 """The multi-car racing core shared by the Gymnasium, PettingZoo and dm_control interfaces.
 
 :class:`RaceCore` owns a :class:`~mjrace.sim.world.World`, a :class:`~mjrace.sim.race.Race`, a
-:class:`~mjrace.sim.lidar.Lidar` and the high-level targets, and computes, for every car, the
-paper's observation vector and reward terms at each control step. The single-agent and
-multi-agent environments are thin views on it.
+:class:`~mjrace.sim.lidar.Lidar`, the CBF shields and an :class:`~mjrace.task.observation.Observer`
+(with the high-level targets), and computes, for every car, the paper's observation vector and
+reward terms at each control step. The single-agent and multi-agent environments, the learned
+agents and the race runner are all views on it.
 
 Observation of car *i* (``OBS_FIELDS``; all normalised by :class:`ObservationConfig` scales and
 clipped to ``[-clip, clip]``):
@@ -33,13 +34,14 @@ from typing import Any
 
 import numpy as np
 
-from mjrace.control.reference import wrap_angle
-from mjrace.envs.config import EnvConfig
-from mjrace.envs.reward import TERMS, checkpoint_distance, reward_terms
+from mjrace.control.cbf import CBFShield
 from mjrace.sim.lidar import Lidar
 from mjrace.sim.race import EndReason, Race
-
-OBS_FIELDS = ("vx", "vy", "omega", "e1", "e2", "opp_dx", "opp_dy", "target_de", "target_v")
+from mjrace.sim.world import World
+from mjrace.task import assets as env_assets
+from mjrace.task.config import EnvConfig
+from mjrace.task.observation import OBS_FIELDS, Observer
+from mjrace.task.reward import TERMS, checkpoint_distance, reward_terms
 
 
 @dataclass
@@ -54,108 +56,6 @@ class StepResult:
     clipped: np.ndarray
 
 
-class Observer:
-    """Builds the observation vectors of a race, for one observation/target configuration.
-
-    The environment owns one (its configuration); an agent that needs a different view of the
-    same race (a policy trained without the racing line, a planner-driven target) builds its own
-    from the :class:`RaceCore` (``AgentContext.extras["core"]``).
-
-    Args:
-        core: the race.
-        observation: what the observation holds (:class:`~mjrace.envs.config.ObservationConfig`).
-        target: where the high-level target comes from (:class:`~mjrace.envs.config.TargetConfig`).
-    """
-
-    def __init__(self, core: RaceCore, observation, target) -> None:
-        from mjrace.envs.targets import make_target_provider
-
-        self.core = core
-        self.config = observation
-        self.n_cars = core.n_cars
-        if observation.reference == "raceline":
-            if core.raceline is None:
-                raise ValueError("observation.reference='raceline' needs a racing line")
-            self.reference = core.raceline.path
-        else:
-            self.reference = core.track
-        self.targets = make_target_provider(target, core)
-        self.obs_dim = len(OBS_FIELDS) + core.n_rays
-        self.ref_s = np.zeros(self.n_cars)
-        self.ref_e = np.zeros(self.n_cars)
-        self.ref_psi = np.zeros(self.n_cars)
-        self.target_values = np.zeros((self.n_cars, 2))
-        self.obs = np.zeros((self.n_cars, self.obs_dim), dtype=np.float32)
-        self._time = -1.0
-        self._projected: np.ndarray | None = None
-
-    def reset(self, states: np.ndarray) -> np.ndarray:
-        self.ref_s = np.asarray(self.reference.to_frenet(states[:, :2])[0], dtype=float).reshape(-1)
-        self.targets.reset()
-        self._time = -1.0
-        return self.update(states)
-
-    def project(self, states: np.ndarray) -> None:
-        """Frenet (s, e) and heading of every car on the reference line (scalar fast path)."""
-        self._projected = states
-        ref = self.reference
-        for i in range(self.n_cars):
-            s_i, e_i = ref.project_near(float(states[i, 0]), float(states[i, 1]), float(self.ref_s[i]))
-            self.ref_s[i] = s_i
-            self.ref_e[i] = e_i
-            self.ref_psi[i] = ref.heading_curvature_at(s_i)[0]
-
-    def update(self, states: np.ndarray) -> np.ndarray:
-        """Observations ``(n_cars, obs_dim)`` at ``states`` (computed once per race time)."""
-        t = self.core.race.time
-        if t == self._time:
-            return self.obs
-        self._time = t
-        if states is not self._projected:  # RaceCore.step projects before the race update
-            self.project(states)
-        self.target_values = self.targets.update(states)
-        oc = self.config
-        obs = self.obs
-        inv_opp = 1.0 / oc.opponent_range_m
-        records = self.core.race.records
-        rows = states.tolist()
-        targets = self.target_values.tolist()
-        ref_e, ref_psi = self.ref_e.tolist(), self.ref_psi.tolist()
-        out = []
-        for i, (x, y, yaw, vx, vy, om) in enumerate(rows):
-            if self.n_cars == 2:
-                j = 1 - i
-            elif self.n_cars > 2:
-                # nearest other car (plain Python: n_cars is small)
-                j = min((k for k in range(self.n_cars) if k != i),
-                        key=lambda k: (rows[k][0] - x) ** 2 + (rows[k][1] - y) ** 2)
-            if self.n_cars > 1:
-                dx, dy = rows[j][0] - x, rows[j][1] - y
-                c, s = math.cos(yaw), math.sin(yaw)
-                ox = min(1.0, max(-1.0, (c * dx + s * dy) * inv_opp))
-                oy = min(1.0, max(-1.0, (-s * dx + c * dy) * inv_opp))
-            else:
-                ox, oy = 1.0, 0.0
-            e2 = wrap_angle(yaw - ref_psi[i])
-            out.append((
-                vx / oc.v_scale_mps,
-                vy / oc.vy_scale_mps,
-                om / oc.omega_scale,
-                ref_e[i] / oc.e_scale_m,
-                e2 / math.pi,
-                ox,
-                oy,
-                (targets[i][0] - records[i].e) / oc.e_scale_m,
-                targets[i][1] / oc.v_scale_mps,
-            ))  # fmt: skip
-        obs[:, :9] = out
-        np.multiply(self.core.lidar.ranges, 1.0 / self.core.config.lidar.range_m, out=obs[:, 9:])
-        if not np.isfinite(obs).all():
-            np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
-        np.clip(obs, -oc.clip, oc.clip, out=obs)
-        return obs
-
-
 class RaceCore:
     """World + race + lidar + targets + observations + rewards for ``n_cars`` cars.
 
@@ -166,9 +66,6 @@ class RaceCore:
     """
 
     def __init__(self, config: EnvConfig, track=None, raceline=None) -> None:
-        from mjrace.envs import assets as env_assets
-        from mjrace.sim.world import World
-
         self.config = config
         self.track = track if track is not None else env_assets.track(config.track, config.track_scale)
         self.car = env_assets.car(config.car)
@@ -221,8 +118,6 @@ class RaceCore:
         cfg = self.config.cbf
         if not cfg.enabled:
             return [None] * self.n_cars
-        from mjrace.control.cbf import CBFShield
-
         cars = range(self.n_cars) if cfg.cars == "all" else [0]
         return [
             CBFShield(self.track, self.car, cfg.shield, control_dt=self.dt, t_s_init=self.config.t_s)

@@ -1,4 +1,4 @@
-"""Monte-Carlo tree search over the discrete racing game (:mod:`mjrace.control.game`).
+"""Monte-Carlo tree search over the discrete racing game (:mod:`mjrace.planner.game`).
 
 UCT with per-player values: a node belongs to the player who moves there (the one with the
 smaller time), and that player picks its child by its own normalised mean return plus the
@@ -24,8 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mjrace.control.game import OBJECTIVES, Match, PlayerState
 from mjrace.errors import ConfigError
+from mjrace.planner.match import Match
+from mjrace.planner.rules import OBJECTIVES
+from mjrace.planner.state import PlayerState
 
 
 @dataclass
