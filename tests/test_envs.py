@@ -218,3 +218,23 @@ def test_render_rgb_array():
     assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
     assert frame.std() > 1.0  # not a blank image
     env.close()
+
+
+def test_pettingzoo_infos_count_illegal_lane_changes():
+    """The race record owns the lane-change metric, so the self-play view sees it: car 0 weaves
+    across the lanes right behind car 1 on a track whose every segment counts as straight."""
+    from mjrace.envs import parallel_env
+
+    env = parallel_env(track="oval", race={"max_time_s": 8.0, "lane_rule_straight_kappa": 10.0,
+                                           "random_start_side": False})
+    env.reset(seed=0)
+    infos = {}
+    for k in range(300):
+        weave = 0.6 * np.sign(np.sin(2 * np.pi * k / 60.0))
+        _, _, term, trunc, infos = env.step({"car_0": [0.5, weave], "car_1": [0.45, 0.0]})
+        if any(term.values()) or any(trunc.values()):
+            break
+    records = env.core.race.records
+    assert infos["car_0"]["illegal_lane_changes"] == records[0].illegal_lane_changes
+    assert records[0].illegal_lane_changes >= 1
+    env.close()

@@ -354,35 +354,6 @@ def test_cli_tournament_bad_input_exits_2(args, message, tmp_path, capsys):
     assert not out.exists()
 
 
-def test_lane_changes_are_illegal_only_on_straights_with_a_rival_near():
-    """Thakkar et al.'s rule: a lane change on a straight counts only while another car is near."""
-    from types import SimpleNamespace
-
-    import numpy as np
-
-    from mjrace.eval.race_runner import _LaneCounter
-    from mjrace.tracks.registry import get_track
-
-    track = get_track("test-0")
-    core = SimpleNamespace(track=track, race=SimpleNamespace(checkpoint_s=np.arange(0.0, track.length, 10.0)),
-                           n_cars=2)
-    everywhere_straight = _LaneCounter(core, n_lanes=5, straight_kappa=10.0)
-    assert everywhere_straight.straight.all()
-    lanes = everywhere_straight
-    lanes.update(0, 3, 0.0, rival_near=True)    # lane 2 (centre)
-    lanes.update(0, 4, 2.5, rival_near=False)   # to lane 4, alone: legal
-    assert lanes.count[0] == 0
-    lanes.update(0, 5, 0.0, rival_near=True)    # back to the centre with a rival near: illegal
-    assert lanes.count[0] == 1
-    lanes.update(0, 6, 0.1, rival_near=True)    # same lane: nothing
-    assert lanes.count[0] == 1
-    nowhere_straight = _LaneCounter(core, n_lanes=5, straight_kappa=0.0)
-    assert not nowhere_straight.straight.any()
-    nowhere_straight.update(1, 3, 0.0, rival_near=True)
-    nowhere_straight.update(1, 4, 2.5, rival_near=True)   # in a corner: legal
-    assert nowhere_straight.count[1] == 0
-
-
 def test_race_start_side_can_be_fixed():
     from mjrace.errors import MjraceError
     from mjrace.eval.race_runner import RaceSetup, run_race

@@ -195,3 +195,64 @@ def test_time_limit_truncates(oval):
 def test_bad_race_config(kwargs):
     with pytest.raises(ConfigError):
         RaceConfig(**kwargs)
+
+
+def test_lane_changes_are_illegal_only_on_straights_with_a_rival_near():
+    """Thakkar et al.'s rule: a lane change on a straight counts only while another car is near."""
+    from mjrace.sim.lane_rule import LaneChangeRule
+    from mjrace.tracks.registry import get_track
+
+    track = get_track("test-0")
+    cps = np.arange(0.0, track.length, 10.0)
+    everywhere_straight = LaneChangeRule(track, cps, 2, n_lanes=5, straight_kappa=10.0, range_m=25.0)
+    assert everywhere_straight.straight.all()
+    lanes = everywhere_straight
+    lanes.update(0, 3, 0.0, rival_near=True)    # lane 2 (centre)
+    lanes.update(0, 4, 2.5, rival_near=False)   # to lane 4, alone: legal
+    assert lanes.count[0] == 0
+    assert lanes.update(0, 5, 0.0, rival_near=True)    # back to the centre with a rival near: illegal
+    assert lanes.count[0] == 1
+    lanes.update(0, 6, 0.1, rival_near=True)    # same lane: nothing
+    assert lanes.count[0] == 1
+    nowhere_straight = LaneChangeRule(track, cps, 2, n_lanes=5, straight_kappa=0.0, range_m=25.0)
+    assert not nowhere_straight.straight.any()
+    nowhere_straight.update(1, 3, 0.0, rival_near=True)
+    nowhere_straight.update(1, 4, 2.5, rival_near=True)   # in a corner: legal
+    assert nowhere_straight.count[1] == 0
+
+
+@pytest.mark.parametrize("rival_gap_m, expected", [(5.0, 2), (60.0, 0)])
+def test_race_record_counts_illegal_lane_changes(rival_gap_m: float, expected: int):
+    """The race itself owns the metric: car 0 weaves between lanes checkpoint after checkpoint on
+    a track where every segment counts as straight; with its rival close behind each weave is
+    illegal (the first checkpoint only sets the lane), with the rival far behind none is."""
+    from mjrace.tracks.registry import get_track
+
+    track = get_track("test-0")
+    cfg = RaceConfig(lane_rule_straight_kappa=10.0, lane_rule_range_m=25.0, stuck_grace_s=1e9)
+    race = Race(track, 2, cfg)
+    s0 = 1.0
+    states0 = np.zeros((2, 6))
+    for i, s in enumerate((s0, s0 - rival_gap_m)):
+        states0[i, :2] = track.to_cartesian(np.array(s % track.length), np.array(0.0))
+        states0[i, 2] = float(track.heading(np.array(s % track.length)))
+    race.reset(states0)
+    wl = float(track.width_left(np.array(0.0)))
+    no_contact = np.zeros(2, dtype=bool), np.zeros((2, 2), dtype=bool)
+    for step, e in enumerate((0.0, 0.8 * wl, 0.0)):   # centre, left lane, centre
+        s = s0 + 10.0 * (step + 1)
+        states = states0.copy()
+        for i, si in enumerate((s, s - rival_gap_m)):
+            si %= track.length
+            states[i, :2] = track.to_cartesian(np.array(si), np.array(e if i == 0 else 0.0))
+            states[i, 2] = float(track.heading(np.array(si)))
+            states[i, 3] = 10.0
+        # two small moves per checkpoint so that the projection follows the car
+        mid = 0.5 * (states + (states0 if step == 0 else prev))
+        race.update(mid, 0.5, *no_contact)
+        race.update(states, 0.5, *no_contact)
+        prev = states
+    rec = race.records[0]
+    assert rec.checkpoints_passed == 3
+    assert rec.illegal_lane_changes == expected
+    assert race.summary()[0]["illegal_lane_changes"] == expected

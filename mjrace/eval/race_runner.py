@@ -9,7 +9,6 @@ behind, mean lateral distance from the racing line) and Thakkar et al.'s per-rac
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,12 +47,9 @@ class RaceSetup:
             per lap (plus ``time_limit_extra_s``), so that a broken agent cannot hang a
             tournament.
         time_limit_extra_s: see ``time_limit_factor``.
-        n_lanes: lanes per checkpoint for counting illegal lane changes.
-        straight_kappa: |curvature| (1/m) under which a checkpoint counts as on a straight.
-        lane_change_range_m: a lane change on a straight is illegal only while another car is
-            within this distance along the track (the rule is about blocking; alone, a car
-            changes lanes freely).
-        env_overrides: further :class:`~mjrace.task.config.EnvConfig` overrides.
+        env_overrides: further :class:`~mjrace.task.config.EnvConfig` overrides (the lane-change
+            rule's lanes and range are ``race={"lane_rule_...": ...}``, see
+            :class:`~mjrace.sim.race.RaceConfig`).
     """
 
     track: str = "test-0"
@@ -65,9 +61,6 @@ class RaceSetup:
     start_side: str | None = None
     time_limit_factor: float = 3.0
     time_limit_extra_s: float = 20.0
-    n_lanes: int = 5
-    straight_kappa: float = 0.02
-    lane_change_range_m: float = 25.0
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
 
@@ -106,38 +99,6 @@ def check_video_path(path: str | os.PathLike) -> Path:
     if p.parent.exists() and not os.access(p.parent, os.W_OK):
         raise MjraceError(f"video folder {str(p.parent)!r} is not writable")
     return p
-
-
-class _LaneCounter:
-    """Counts lane changes between consecutive checkpoints that lie on straights."""
-
-    def __init__(self, core: RaceCore, n_lanes: int, straight_kappa: float) -> None:
-        track = core.track
-        s = core.race.checkpoint_s
-        self.wl = track.width_left(s)
-        self.wr = track.width_right(s)
-        self.n_lanes = n_lanes
-        kappa = np.abs(track.curvature(track.sample(0.5)))
-        s_dense = track.sample(0.5)
-        # A checkpoint is on a straight when the segment before it is straight.
-        seg = np.searchsorted(s, s_dense, side="right") - 1
-        max_k = np.zeros(len(s))
-        np.maximum.at(max_k, seg, kappa)
-        self.straight = np.roll(max_k, -1) < straight_kappa
-        self.last_lane: list[int | None] = [None] * core.n_cars
-        self.count = np.zeros(core.n_cars, dtype=int)
-
-    def lane(self, k: int, e: float) -> int:
-        frac = (e + self.wr[k]) / (self.wl[k] + self.wr[k])
-        return int(np.clip(math.floor(frac * self.n_lanes), 0, self.n_lanes - 1))
-
-    def update(self, i: int, checkpoint_index: int, e: float, rival_near: bool = True) -> None:
-        k = checkpoint_index % len(self.straight)
-        lane = self.lane(k, e)
-        prev = self.last_lane[i]
-        if prev is not None and lane != prev and self.straight[k] and rival_near:
-            self.count[i] += 1
-        self.last_lane[i] = lane
 
 
 def alternating_side(k: int) -> str:
@@ -181,7 +142,6 @@ def run_race(
             ),
             seed=setup.seed + i,
         )
-    lanes = _LaneCounter(core, setup.n_lanes, setup.straight_kappa)
     recorder = None
     if video is not None:
         from mjrace.render.video import RaceRecorder
@@ -204,13 +164,7 @@ def run_race(
                     vector=core.observations[i].copy(), lidar=core.lidar.ranges[i].copy(),
                 )
                 actions[i] = agent.act(ob)
-            before = [r.checkpoints_passed for r in core.race.records]
             core.step(actions)
-            for i, rec in enumerate(core.race.records):
-                if rec.checkpoints_passed != before[i]:
-                    gaps = [abs(o.progress - rec.progress) for j, o in enumerate(core.race.records) if j != i]
-                    near = bool(gaps) and min(gaps) < setup.lane_change_range_m
-                    lanes.update(i, rec.checkpoints_passed, rec.e, near)
             if recorder is not None:
                 recorder.maybe_capture()
             if bar is not None:
@@ -226,7 +180,7 @@ def run_race(
     core.race.finalize_positions()
     cars = []
     for i, rec in enumerate(core.race.records):
-        entry = {"agent": setup.agents[i], **rec.summary(), "illegal_lane_changes": int(lanes.count[i])}
+        entry = {"agent": setup.agents[i], **rec.summary()}
         entry["start_side"] = "left" if core.start_sides[i] > 0 else "right"
         cars.append(entry)
     winner = core.race.winner

@@ -10,7 +10,8 @@ control step with :meth:`Race.update` and keeps, per car:
 * collision *events* (a contact that starts; a contact lasting many steps counts once) with a wall
   and with another car, and rear-end attribution: when car *i* touches car *j* while *j* is ahead
   of *i* (in progress and in *i*'s forward cone), *i* hit *j* from behind;
-* off-track, wrong-way and stuck detection.
+* off-track, wrong-way and stuck detection;
+* illegal lane changes (:mod:`mjrace.sim.lane_rule`).
 
 Every reason a car's episode ends is a string constant of :class:`EndReason`.
 """
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjrace.errors import ConfigError
+from mjrace.sim.lane_rule import LaneChangeRule
 from mjrace.tracks import Track
 
 
@@ -72,6 +74,12 @@ class RaceConfig:
         end_on_wall_collision: end a car's episode at its first wall collision.
         finish_all: after the winner finishes, keep racing until every car finishes (otherwise the
             race ends with the winner).
+        lane_rule_lanes: lanes per checkpoint for counting illegal lane changes
+            (:class:`~mjrace.sim.lane_rule.LaneChangeRule`).
+        lane_rule_straight_kappa: |curvature| (1/m) under which a checkpoint counts as on a
+            straight for the lane-change rule.
+        lane_rule_range_m: a lane change on a straight is illegal only while another car is
+            within this distance along the track.
     """
 
     laps: int = 3
@@ -91,6 +99,9 @@ class RaceConfig:
     rear_end_cone_deg: float = 45.0
     end_on_wall_collision: bool = False
     finish_all: bool = True
+    lane_rule_lanes: int = 5
+    lane_rule_straight_kappa: float = 0.02
+    lane_rule_range_m: float = 25.0
 
     def __post_init__(self) -> None:
         if self.laps < 1:
@@ -106,6 +117,8 @@ class RaceConfig:
             )
         if self.max_time_s <= 0:
             raise ConfigError(f"RaceConfig.max_time_s must be positive, got {self.max_time_s}")
+        if self.lane_rule_lanes < 1:
+            raise ConfigError(f"RaceConfig.lane_rule_lanes must be >= 1, got {self.lane_rule_lanes}")
 
 
 @dataclass
@@ -135,6 +148,7 @@ class CarRecord:
     end_reason: str | None = None
     raceline_distance_sum: float = 0.0
     raceline_distance_n: int = 0
+    illegal_lane_changes: int = 0
 
     @property
     def mean_raceline_distance(self) -> float:
@@ -157,6 +171,7 @@ class CarRecord:
             "mean_raceline_distance_m": self.mean_raceline_distance,
             "progress_m": self.progress,
             "end_reason": self.end_reason,
+            "illegal_lane_changes": self.illegal_lane_changes,
         }
 
 
@@ -196,7 +211,13 @@ class Race:
         self._wall_contact = np.zeros(n_cars, dtype=bool)
         self._car_contact = np.zeros((n_cars, n_cars), dtype=bool)
         self.finish_order: list[int] = []
+        self.lane_rule = self._make_lane_rule()
         self.reset()
+
+    def _make_lane_rule(self) -> LaneChangeRule:
+        cfg = self.config
+        return LaneChangeRule(self.track, self.checkpoint_s, self.n_cars, cfg.lane_rule_lanes,
+                              cfg.lane_rule_straight_kappa, cfg.lane_rule_range_m)
 
     # ---------------------------------------------------------------- grid
     def grid_poses(
@@ -235,6 +256,10 @@ class Race:
         self._wall_contact[:] = False
         self._car_contact[:] = False
         self.finish_order = []
+        cfg = self.config
+        if self.lane_rule.params != (cfg.lane_rule_lanes, cfg.lane_rule_straight_kappa, cfg.lane_rule_range_m):
+            self.lane_rule = self._make_lane_rule()  # the config was replaced since
+        self.lane_rule.reset()
         if states is not None:
             s, e = self.track.to_frenet(np.asarray(states)[:, :2])
             for i, rec in enumerate(self.records):
@@ -291,6 +316,7 @@ class Race:
         )
         rows = states.tolist()
         track = self.track
+        passed_before = [r.checkpoints_passed for r in self.records]
         for i, rec in enumerate(self.records):
             s_i, e_i = track.project_near(rows[i][0], rows[i][1], rec.s)
             d = (s_i - rec.s + half) % L - half
@@ -369,6 +395,12 @@ class Race:
             for rec in self.records:
                 if not rec.done:
                     self._end(rec, EndReason.TIME_LIMIT)
+        for i, rec in enumerate(self.records):
+            if rec.checkpoints_passed != passed_before[i]:
+                gaps = [abs(o.progress - rec.progress) for j, o in enumerate(self.records) if j != i]
+                near = bool(gaps) and min(gaps) < self.lane_rule.range_m
+                if self.lane_rule.update(i, rec.checkpoints_passed, rec.e, near):
+                    rec.illegal_lane_changes += 1
         return ev
 
     def _end(self, rec: CarRecord, reason: str) -> None:

@@ -306,6 +306,7 @@ class RaceCore:
             "wall_collisions": rec.wall_collisions,
             "opponent_collisions": rec.opponent_collisions,
             "opponent_collisions_from_behind": rec.opponent_collisions_from_behind,
+            "illegal_lane_changes": rec.illegal_lane_changes,
             "position": rec.position,
             "end_reason": rec.end_reason,
             "time_s": self.race.time,
