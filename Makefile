@@ -8,6 +8,7 @@ test-all:
 	MUJOCO_GL=egl $(PY) -m pytest -q
 lint:
 	ruff check mjrace tests scripts bench
+	lint-imports
 type:
 	mypy
 bench:

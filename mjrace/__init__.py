@@ -25,11 +25,11 @@ __all__ = ["MjraceError", "Track", "World", "__version__"]
 
 def __getattr__(name: str) -> Any:
     if name == "Track":
-        from mjrace.tracks import Track
+        from mjrace.tracks import Track  # lazy: start-up time
 
         return Track
     if name == "World":
-        from mjrace.sim.world import World
+        from mjrace.sim.world import World  # lazy: start-up time
 
         return World
     if name == "suite":
@@ -40,7 +40,7 @@ def __getattr__(name: str) -> Any:
 
 
 def _register_envs() -> None:
-    from mjrace.envs import registration
+    from mjrace.envs import registration  # lazy: start-up time
 
     registration.register_all()
 

@@ -12,6 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from mjrace import __version__
 from mjrace.errors import MjraceError
 
 #: Modules that add command groups. A module missing from an install is skipped.
@@ -30,8 +31,6 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mjrace", description=__doc__.splitlines()[0])
-    from mjrace import __version__
-
     parser.add_argument("--version", action="version", version=f"mjrace {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

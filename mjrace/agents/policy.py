@@ -79,7 +79,10 @@ class _Actor:
         import torch
         from gymnasium import spaces
 
-        from mjrace.agents.networks import TanhMeanPolicy, policy_kwargs
+        from mjrace.agents.networks import (  # lazy: torch and SB3 cost ~1 s of start-up
+            TanhMeanPolicy,
+            policy_kwargs,
+        )
 
         torch.set_num_threads(1)
         net = type("Net", (), meta["network"])

@@ -63,6 +63,7 @@ import scipy.sparse as sp
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.reference import FrenetTable, wrap_angle
 from mjrace.errors import ConfigError
+from mjrace.vehicle.dynamics import body_forces, model_coeffs
 
 # OSQP statuses whose x is usable: solved, solved inaccurate, max iterations reached.
 _USABLE_STATUS = (1, 2, 7)
@@ -229,8 +230,6 @@ class CBFShield:
         """Scalar ``(vx, vy, omega, d, delta) -> (vx', vy', omega')`` for the current tire t_s."""
         params, t_s = self.car_params, self.tire_t_s
         if self.accelerations is None:
-            from mjrace.vehicle.dynamics import body_forces, model_coeffs
-
             c = model_coeffs(params, t_s)
             m, iz = c[0], c[1]
 

@@ -40,6 +40,7 @@ from mjrace.control.reference import (
     SpeedControllerConfig,
 )
 from mjrace.errors import ConfigError
+from mjrace.vehicle.tire import curriculum_tire
 
 
 @dataclass(frozen=True)
@@ -109,8 +110,6 @@ class LQRConfig:
 
 def error_model(car, v: float, cfg: LQRConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Continuous ``(A, B, E)`` of the lateral error model at speed ``v`` (E: ``psi_ref'``)."""
-    from mjrace.vehicle.tire import curriculum_tire
-
     bf, cf_, df = curriculum_tire(car.B_f, car.C_f, car.D_f, cfg.tire_t_s)
     br, cr_, dr = curriculum_tire(car.B_r, car.C_r, car.D_r, cfg.tire_t_s)
     Cf = cfg.stiffness_factor * bf * cf_ * df

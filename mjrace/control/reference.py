@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjrace.errors import ConfigError
+from mjrace.vehicle.tire import curriculum_tire, peak_slip
 
 
 def wrap_angle(a: float) -> float:
@@ -532,8 +533,6 @@ class FrontSlipLimit:
     """
 
     def __init__(self, car, factor: float, min_speed: float, tire_t_s: float = 1.0) -> None:
-        from mjrace.vehicle.tire import curriculum_tire, peak_slip
-
         if factor < 0:
             raise ConfigError(f"slip limit factor must be >= 0, got {factor}")
         bf, cf, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, tire_t_s)

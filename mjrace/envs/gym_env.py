@@ -178,10 +178,14 @@ class RaceEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            from mjrace.render.frames import make_renderer
+            from mjrace.render.frames import (
+                make_renderer,  # lazy: OpenGL only when frames are asked for
+            )
 
             self._renderer = make_renderer(self.model, self.config.render_height, self.config.render_width)
-        from mjrace.render.frames import chase_camera_frame
+        from mjrace.render.frames import (
+            chase_camera_frame,  # lazy: OpenGL only when frames are asked for
+        )
 
         return chase_camera_frame(self._renderer, self.core.world, car=0)
 

@@ -77,7 +77,10 @@ class RaceParallelEnv(ParallelEnv):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from mjrace.render.frames import chase_camera_frame, make_renderer
+        from mjrace.render.frames import (  # lazy: OpenGL only when frames are asked for
+            chase_camera_frame,
+            make_renderer,
+        )
 
         if self._renderer is None:
             self._renderer = make_renderer(self.core.model, self.config.render_height, self.config.render_width)

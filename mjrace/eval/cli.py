@@ -59,7 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _check_agents(agents) -> None:
     """UnknownNameError naming every agent that is neither registered nor a policy file."""
-    from mjrace.agents import agent_names, is_agent
+    from mjrace.agents import agent_names, is_agent  # lazy: start-up time
 
     unknown = [a for a in agents if not is_agent(a)]
     if unknown:
@@ -68,7 +68,7 @@ def _check_agents(agents) -> None:
 
 
 def _race(args: argparse.Namespace) -> int:
-    from mjrace.eval.race_runner import (
+    from mjrace.eval.race_runner import (  # lazy: start-up time
         RaceSetup,
         VideoConfig,
         check_video_path,
@@ -76,7 +76,7 @@ def _race(args: argparse.Namespace) -> int:
         run_race,
         write_json_atomic,
     )
-    from mjrace.task import assets
+    from mjrace.task import assets  # lazy: start-up time
 
     _check_agents(args.agents)
     if args.laps < 1:
@@ -110,8 +110,12 @@ def _race(args: argparse.Namespace) -> int:
 
 
 def _tournament(args: argparse.Namespace) -> int:
-    from mjrace.eval.tournament import TournamentConfig, format_summary, run_tournament
-    from mjrace.task import assets
+    from mjrace.eval.tournament import (  # lazy: start-up time
+        TournamentConfig,
+        format_summary,
+        run_tournament,
+    )
+    from mjrace.task import assets  # lazy: start-up time
 
     _check_agents(args.agents)
     if len(args.agents) < 2:

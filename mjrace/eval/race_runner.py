@@ -144,7 +144,7 @@ def run_race(
         )
     recorder = None
     if video is not None:
-        from mjrace.render.video import RaceRecorder
+        from mjrace.render.video import RaceRecorder  # lazy: OpenGL and ffmpeg only for a video
 
         recorder = RaceRecorder(core, Path(video), video_config or VideoConfig(), list(setup.agents))
     bar = None

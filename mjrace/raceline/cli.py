@@ -12,7 +12,7 @@ DEFAULT_CAR = "h2h"
 
 
 def _parse_ggv(text: str):
-    from mjrace.raceline.ggv import GGV
+    from mjrace.raceline.ggv import GGV  # lazy: start-up time
 
     try:
         a_lat, a_long = (float(x) for x in text.split(","))
@@ -22,10 +22,10 @@ def _parse_ggv(text: str):
 
 
 def cmd_raceline(args: argparse.Namespace) -> int:
-    from mjrace.raceline.config import RacelineConfig
-    from mjrace.raceline.ggv import GGV
-    from mjrace.raceline.raceline import compute_raceline, resolve_car
-    from mjrace.tracks.registry import load_track
+    from mjrace.raceline.config import RacelineConfig  # lazy: start-up time
+    from mjrace.raceline.ggv import GGV  # lazy: start-up time
+    from mjrace.raceline.raceline import compute_raceline, resolve_car  # lazy: start-up time
+    from mjrace.tracks.registry import load_track  # lazy: start-up time
 
     track = load_track(args.track, scale=args.scale)
     # The car gives the default width and the default g-g-v; an explicit --ggv without --car
@@ -42,7 +42,7 @@ def cmd_raceline(args: argparse.Namespace) -> int:
     if args.out:
         out["out"] = str(line.to_tum(args.out))
     if args.png:
-        from mjrace.raceline.plot import plot_raceline
+        from mjrace.raceline.plot import plot_raceline  # lazy: start-up time
 
         out["png"] = str(plot_raceline(track, line, args.png))
     print(json.dumps(out, indent=2))

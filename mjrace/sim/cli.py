@@ -28,7 +28,7 @@ def _cars(args: argparse.Namespace) -> list[str]:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from mjrace.sim.validate import validate_car
+    from mjrace.sim.validate import validate_car  # lazy: start-up time
 
     if args.physics_dt is not None and not args.physics_dt > 0:
         raise ConfigError(f"--physics-dt must be positive, got {args.physics_dt}")
@@ -39,7 +39,7 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from mjrace.sim.validate import step_study
+    from mjrace.sim.validate import step_study  # lazy: start-up time
 
     out = [step_study(c) for c in _cars(args)]
     print(json.dumps(out, indent=2))
@@ -47,7 +47,7 @@ def _study(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from mjrace.vehicle.plot import TirePlotConfig, plot_tire_curves
+    from mjrace.vehicle.plot import TirePlotConfig, plot_tire_curves  # lazy: start-up time
 
     cfg = TirePlotConfig(t_s_values=tuple(args.t_s)) if args.t_s else TirePlotConfig()
     for t in cfg.t_s_values:

@@ -19,8 +19,10 @@ from typing import cast
 import mujoco
 import numpy as np
 
+from mjrace import collision as col
 from mjrace.errors import ConfigError
 from mjrace.mjutil import compile_spec
+from mjrace.tracks.mjcf import add_track_to_spec
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, CarLook, CarNames, LidarLayout, add_car
 from mjrace.vehicle.dynamics import model_coeffs
@@ -169,12 +171,8 @@ class World:
         spec.visual.global_.offheight = 720
         self._track_geoms = None
         if self.track is not None:
-            from mjrace.tracks.mjcf import add_track_to_spec
-
             self._track_geoms = add_track_to_spec(spec, self.track, track_config)
         else:
-            from mjrace import collision as col
-
             size = self.options.ground_size
             spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                              builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,

@@ -17,6 +17,7 @@ import numpy as np
 from dm_control.utils import containers
 from dm_env import specs
 
+from mjrace.envs.gym_env import RaceEnv
 from mjrace.task.reward import reward_bounds
 
 SUITE = containers.TaggedTasks()
@@ -35,8 +36,6 @@ class RaceTask(dm_env.Environment):
     """
 
     def __init__(self, opponent=None, random: int | None = None, environment_kwargs: dict | None = None):
-        from mjrace.envs.gym_env import RaceEnv
-
         self._env = RaceEnv(opponent=opponent, **(environment_kwargs or {}))
         self._rng = np.random.default_rng(random)
         self._reset_next = True

@@ -10,7 +10,7 @@ import json
 
 
 def _load(args):
-    from mjrace.tracks.registry import load_track
+    from mjrace.tracks.registry import load_track  # lazy: start-up time
 
     return load_track(args.track, scale=args.scale)
 
@@ -35,13 +35,13 @@ def _summary(track) -> dict:
 
 
 def cmd_generate(args) -> int:
-    from mjrace.tracks.generator import generate_track
-    from mjrace.tracks.io import write_tum
+    from mjrace.tracks.generator import generate_track  # lazy: start-up time
+    from mjrace.tracks.io import write_tum  # lazy: start-up time
 
     track = generate_track(args.seed, args.direction, args.turns)
     write_tum(track, args.out)
     if args.png:
-        from mjrace.tracks.plot import save_track_png
+        from mjrace.tracks.plot import save_track_png  # lazy: start-up time
 
         save_track_png(track, args.png)
     out = _summary(track) | {"out": str(args.out)}
@@ -50,7 +50,7 @@ def cmd_generate(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from mjrace.tracks.validate import validate_track
+    from mjrace.tracks.validate import validate_track  # lazy: start-up time
 
     track = _load(args)
     if not str(args.track).lower().endswith(".csv"):
@@ -62,8 +62,8 @@ def cmd_check(args) -> int:
 def cmd_mjcf(args) -> int:
     import mujoco
 
-    from mjrace.mjutil import suspended
-    from mjrace.tracks.mjcf import export_track_mjcf
+    from mjrace.mjutil import suspended  # lazy: start-up time
+    from mjrace.tracks.mjcf import export_track_mjcf  # lazy: start-up time
 
     track = _load(args)
     path = export_track_mjcf(track, args.out)
@@ -75,7 +75,7 @@ def cmd_mjcf(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from mjrace.tracks.plot import save_track_png
+    from mjrace.tracks.plot import save_track_png  # lazy: start-up time
 
     track = _load(args)
     path = save_track_png(track, args.png)
@@ -84,7 +84,7 @@ def cmd_show(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from mjrace.tracks.registry import SPECS, track_names
+    from mjrace.tracks.registry import SPECS, track_names  # lazy: start-up time
 
     names = track_names(args.group)
     rows = [{"name": n, "group": SPECS[n].group, "direction": SPECS[n].direction,

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from mjrace.errors import TrackError, UnknownNameError
 from mjrace.tracks.generator import generate_track, oval_track
+from mjrace.tracks.io import read_tum
 from mjrace.tracks.track import Track
 
 #: Seeds per (direction, turns) class in the paper16 training set.
@@ -131,7 +132,6 @@ def load_track(name_or_path: str | Path, scale: float = 1.0) -> Track:
     A string that is not a registry name and does not look like a path (no ``.csv`` suffix, no
     path separator, not an existing file) raises :class:`UnknownNameError` listing valid names.
     """
-    from mjrace.tracks.io import read_tum
 
     text = str(name_or_path)
     if text in SPECS:

@@ -27,8 +27,12 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from mjrace.agents import register_agent
+from mjrace.agents.policy import PolicyAgent, export_policy
+from mjrace.eval.race_runner import RaceSetup, alternating_side, run_race
 from mjrace.sim.race import EndReason
 from mjrace.task.reward import TERMS
+from mjrace.tracks.registry import track_names
 
 if TYPE_CHECKING:
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
@@ -187,8 +191,6 @@ class CheckpointCallback(BaseCallback):
         return True
 
     def snapshot(self) -> None:
-        from mjrace.agents.policy import export_policy
-
         t = self.model.num_timesteps
         vn = self.model.get_vec_normalize_env()
         assert vn is not None  # training always wraps its envs in VecNormalize
@@ -201,7 +203,6 @@ class CheckpointCallback(BaseCallback):
 
     def save(self) -> Path:
         """Write a complete checkpoint and then point ``latest.json`` at it."""
-        from mjrace.agents.policy import export_policy
 
         t = self.model.num_timesteps
         model_p = self.dir / f"ckpt_{t:09d}.zip"
@@ -231,8 +232,6 @@ EVAL_FIELDS = [
 def evaluation_races(agent_factory, opponent: str, tracks: list[str], races_per_track: int,
                      laps: int, steps: int = 0, t_s: float = 1.0) -> list[dict]:
     """Race the agent made by ``agent_factory()`` against ``opponent``; one row per race."""
-    from mjrace.agents import register_agent
-    from mjrace.eval.race_runner import RaceSetup, alternating_side, run_race
 
     name = "__training__"
     register_agent(name, "the policy being trained")(lambda **_: agent_factory())
@@ -263,7 +262,6 @@ class EvalCallback(BaseCallback):
 
     def __init__(self, out: Path, method_cfg, state: dict, curriculum, resume_steps: int = 0) -> None:
         super().__init__()
-        from mjrace.tracks.registry import track_names
 
         self.path = out / "evaluation.csv"
         self.rows = [r for r in read_csv(self.path) if int(r["steps"]) <= resume_steps]
@@ -285,8 +283,6 @@ class EvalCallback(BaseCallback):
         return True
 
     def evaluate(self) -> list[dict]:
-        from mjrace.agents.policy import PolicyAgent
-
         ev = self.cfg.evaluation
         model = self.model
         vn = model.get_vec_normalize_env()

@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from mjrace.train.trainer import train
+    from mjrace.train.trainer import train  # lazy: start-up time
 
     overrides = dict(args.set)
     if args.steps is not None and args.steps < 1:
@@ -67,7 +67,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _select(args: argparse.Namespace) -> int:
-    from mjrace.train.selection import SelectionConfig, select_checkpoint
+    from mjrace.train.selection import SelectionConfig, select_checkpoint  # lazy: start-up time
 
     cfg = SelectionConfig(tracks=tuple(t for t in args.tracks.split(",") if t), opponent=args.opponent,
                           races_per_track=args.races, laps=args.laps, from_frac=args.from_frac,

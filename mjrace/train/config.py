@@ -16,6 +16,8 @@ from typing import Any
 import yaml
 
 from mjrace.errors import ConfigError, UnknownNameError
+from mjrace.task.config import make_config
+from mjrace.train.opponents import PoolConfig
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 
@@ -221,13 +223,10 @@ class MethodConfig:
 
     def env_config(self, **extra: Any):
         """The training :class:`~mjrace.task.config.EnvConfig` (plus ``extra`` overrides)."""
-        from mjrace.task.config import make_config
 
         return make_config(None, **_merge(self.env, extra))
 
     def pool_config(self):
-        from mjrace.train.opponents import PoolConfig
-
         o = self.opponents
         return PoolConfig(
             agents=tuple(o.agents), follower_weight=o.follower_weight, agent_weight=o.agent_weight,
@@ -306,8 +305,6 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
 
 
 def _check(cfg: MethodConfig, source: str) -> None:
-    from mjrace.task.config import make_config
-
     def bad(key: str, msg: str) -> ConfigError:
         return ConfigError(f"{source}: key '{key}' {msg}")
 

@@ -16,16 +16,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from mjrace.envs.gym_env import RaceEnv, TimeTrialEnv
 from mjrace.task.reward import TERMS
+from mjrace.train.opponents import PoolOpponent
 
 
 class TrainingEnv(gym.Wrapper):
     """A training environment of a method (see the module docstring)."""
 
     def __init__(self, method, track: str, t_s: float, solo: bool = False) -> None:
-        from mjrace.envs.gym_env import RaceEnv, TimeTrialEnv
-        from mjrace.train.opponents import PoolOpponent
-
         self.opponent = PoolOpponent(method.pool_config())
         self.solo = solo
         env: RaceEnv

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjrace.agents import agent_names, make_agent
+from mjrace.agents.policy import PolicyAgent
 from mjrace.control.agent import AgentContext, AgentObservation
 
 
@@ -102,8 +104,6 @@ class PoolOpponent:
     name = "pool"
 
     def __init__(self, config: PoolConfig) -> None:
-        from mjrace.agents import agent_names, make_agent
-
         self.config = config
         known = set(agent_names())
         self.agents = [make_agent(a) for a in config.agents if a in known]
@@ -115,7 +115,6 @@ class PoolOpponent:
 
     def set_snapshots(self, paths: list[str]) -> int:
         """Use the policy snapshot files ``paths`` (newest last); returns how many are loaded."""
-        from mjrace.agents.policy import PolicyAgent
 
         paths = list(paths)[-self.config.max_snapshots:]
         if paths != self.snapshot_paths:

@@ -24,7 +24,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from mjrace.agents import is_agent, make_agent
+from mjrace.agents.policy import read_policy_file
 from mjrace.errors import ConfigError, MjraceError
+from mjrace.eval.parallel import run_jobs
+from mjrace.eval.race_runner import write_json_atomic
+from mjrace.tracks.registry import GROUPS, SPECS, track_names
+from mjrace.train.callbacks import EVAL_FIELDS, evaluation_races, read_csv, write_csv_atomic
 
 #: Columns of ``races.csv``: the candidate, then the training evaluation's columns.
 SELECTION_FIELDS_HEAD = ["candidate", "candidate_steps"]
@@ -64,7 +70,6 @@ class SelectionConfig:
 
     def track_list(self) -> list[str]:
         """The tracks with group names expanded; a test track is refused."""
-        from mjrace.tracks.registry import GROUPS, SPECS, track_names
 
         out: list[str] = []
         for t in self.tracks:
@@ -79,7 +84,6 @@ def candidates(run: Path, cfg: SelectionConfig) -> list[tuple[str, int]]:
     """``(policy file relative to the run, steps)`` of the candidates, oldest first; the final
     policy last. A run still training (fewer steps than its ``run.json`` total) is refused: its
     ``policy.zip`` changes at every checkpoint."""
-    from mjrace.agents.policy import read_policy_file
 
     final = run / "policy.zip"
     run_json = run / "run.json"
@@ -101,8 +105,6 @@ def candidates(run: Path, cfg: SelectionConfig) -> list[tuple[str, int]]:
 
 def _race_candidate(run: str, name: str, steps: int, cfg: SelectionConfig, tracks: list[str]) -> list[dict]:
     """All validation races of one candidate (runs in a worker process)."""
-    from mjrace.agents import make_agent
-    from mjrace.train.callbacks import evaluation_races
 
     path = str(Path(run) / name)
     rows = evaluation_races(lambda: make_agent(path), cfg.opponent, tracks, cfg.races_per_track,
@@ -126,10 +128,6 @@ def select_checkpoint(run: str | os.PathLike, cfg: SelectionConfig | None = None
                       on_candidate: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Race the candidates of ``run`` (resuming), choose the best, copy it to
     ``RUN/policy_val_best.zip``; returns the summary."""
-    from mjrace.agents import is_agent
-    from mjrace.eval.parallel import run_jobs
-    from mjrace.eval.race_runner import write_json_atomic
-    from mjrace.train.callbacks import EVAL_FIELDS, read_csv, write_csv_atomic
 
     cfg = cfg or SelectionConfig()
     run = Path(run)

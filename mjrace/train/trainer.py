@@ -10,11 +10,14 @@
     curves.csv             per-rollout statistics (the training curves)
     evaluation.csv         periodic evaluation races
     tb/                    TensorBoard logs
+
+Every module a run uses (the evaluation races' task core, agents, race runner) is imported at
+the top, so a run never mixes versions of the code: imported lazily at the first evaluation, a
+file edited after the start once met older modules already loaded and crashed the run.
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 import multiprocessing as mp
 import pickle
@@ -24,9 +27,21 @@ from typing import Any
 
 import yaml
 
+from mjrace.agents import agent_names
+from mjrace.agents.networks import TanhMeanPolicy, policy_kwargs
 from mjrace.agents.policy import CheckpointError
 from mjrace.errors import MjraceError
+from mjrace.tracks.registry import track_names
+from mjrace.train.callbacks import (
+    CheckpointCallback,
+    EvalCallback,
+    ProgressBarCallback,
+    StatsCallback,
+    write_text_atomic,
+)
 from mjrace.train.config import MethodConfig, load_method_config
+from mjrace.train.curriculum import CurriculumCallback, Schedule
+from mjrace.train.envs import TrainingEnv
 
 
 def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int, solo: bool = False):
@@ -34,7 +49,6 @@ def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int, solo: bool =
         import torch
 
         torch.set_num_threads(1)
-        from mjrace.train.envs import TrainingEnv
 
         env = TrainingEnv(cfg, track, t_s, solo=solo)
         env.reset(seed=seed)
@@ -47,8 +61,6 @@ def make_vec_env(cfg: MethodConfig, t_s: float, seed: int):
     """The ``n_envs`` training environments (tracks cycle through the training set; the last
     ``round(opponents.solo_fraction * n_envs)`` of them have no opponent)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
-
-    from mjrace.tracks.registry import track_names
 
     tracks = track_names(cfg.training.tracks)
     n = cfg.training.n_envs
@@ -138,23 +150,6 @@ def train(
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from mjrace.agents import agent_names
-    from mjrace.agents.networks import TanhMeanPolicy, policy_kwargs
-    from mjrace.train.callbacks import (
-        CheckpointCallback,
-        EvalCallback,
-        ProgressBarCallback,
-        StatsCallback,
-    )
-    from mjrace.train.curriculum import CurriculumCallback, Schedule
-
-    # Load now what the periodic evaluation races use (the environments' core, the agents, the
-    # race runner), so that a run never mixes versions of the code: imported lazily at the first
-    # evaluation, a file edited after the start met older modules already loaded (an
-    # evaluation then crashed with a signature mismatch).
-    for module in ("mjrace.task.core", "mjrace.eval.race_runner", "mjrace.agents.policy"):
-        importlib.import_module(module)
-
     cfg = load_method_config(method, overrides)
     total = int(steps if steps is not None else cfg.training.total_steps)
     if total < 1:
@@ -176,7 +171,6 @@ def train(
     if cfg.evaluation.every and cfg.evaluation.opponent not in agent_names():
         raise MjraceError(f"{cfg.source}: key 'evaluation.opponent': unknown agent {cfg.evaluation.opponent!r}")
     out.mkdir(parents=True, exist_ok=True)
-    from mjrace.train.callbacks import write_text_atomic
 
     write_text_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     write_text_atomic(out / "run.json", json.dumps({"method": cfg.method, "total_steps": total}))

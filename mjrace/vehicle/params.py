@@ -16,6 +16,7 @@ from typing import Any
 import yaml
 
 from mjrace.errors import CarConfigError, UnknownNameError
+from mjrace.vehicle.tire import curriculum_tire
 
 #: Directory of the shipped parameter files.
 CARS_DIR = Path(__file__).resolve().parents[2] / "assets" / "cars"
@@ -115,7 +116,6 @@ class CarParams:
 
     def with_tire_scale(self, t_s: float) -> CarParams:
         """A copy whose Pacejka coefficients are the curriculum tire of eq. 4 at ``t_s``."""
-        from mjrace.vehicle.tire import curriculum_tire
 
         bf, cf, df = curriculum_tire(self.B_f, self.C_f, self.D_f, t_s)
         br, cr, dr = curriculum_tire(self.B_r, self.C_r, self.D_r, t_s)
