@@ -7,7 +7,8 @@ import pytest
 from helpers import wall_contact
 
 from mjrace.control.agent import AgentContext, AgentObservation
-from mjrace.control.cbf import CBFConfig, CBFShield, ShieldedAgent
+from mjrace.control.cbf import CBFConfig, CBFShield
+from mjrace.control.shielded_agent import ShieldedAgent
 from mjrace.errors import ConfigError
 from mjrace.tracks import Track
 from mjrace.vehicle import load_car

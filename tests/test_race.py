@@ -239,6 +239,7 @@ def test_race_record_counts_illegal_lane_changes(rival_gap_m: float, expected: i
     race.reset(states0)
     wl = float(track.width_left(np.array(0.0)))
     no_contact = np.zeros(2, dtype=bool), np.zeros((2, 2), dtype=bool)
+    prev = states0
     for step, e in enumerate((0.0, 0.8 * wl, 0.0)):   # centre, left lane, centre
         s = s0 + 10.0 * (step + 1)
         states = states0.copy()
@@ -248,7 +249,7 @@ def test_race_record_counts_illegal_lane_changes(rival_gap_m: float, expected: i
             states[i, 2] = float(track.heading(np.array(si)))
             states[i, 3] = 10.0
         # two small moves per checkpoint so that the projection follows the car
-        mid = 0.5 * (states + (states0 if step == 0 else prev))
+        mid = 0.5 * (states + prev)
         race.update(mid, 0.5, *no_contact)
         race.update(states, 0.5, *no_contact)
         prev = states

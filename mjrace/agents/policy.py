@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation
+from mjrace.control.frenet import wrap_angle
 from mjrace.control.recovery import Recovery, RecoveryConfig
-from mjrace.control.reference import wrap_angle
 from mjrace.errors import MjraceError
 from mjrace.task.config import make_config
 from mjrace.task.observation import Observer

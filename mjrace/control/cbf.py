@@ -51,7 +51,6 @@ shield passes every command through.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -60,8 +59,9 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from mjrace.control.agent import AgentContext, AgentObservation, clip_action
-from mjrace.control.reference import FrenetTable, wrap_angle
+from mjrace.control.agent import clip_action
+from mjrace.control.cbf_config import CBFConfig
+from mjrace.control.frenet import FrenetTable, wrap_angle
 from mjrace.errors import ConfigError
 from mjrace.vehicle.dynamics import body_forces, model_coeffs
 
@@ -69,74 +69,6 @@ from mjrace.vehicle.dynamics import body_forces, model_coeffs
 _USABLE_STATUS = (1, 2, 7)
 
 AccelFn = Callable[[np.ndarray, np.ndarray, Any, float], Any]
-
-
-@dataclass(frozen=True)
-class CBFConfig:
-    """Parameters of the CBF shield.
-
-    Attributes:
-        lambda1_0: first time constant of the second-order barrier at ``t_s = 0``, seconds. Larger
-            values make the shield act earlier (further from the wall).
-        lambda2_0: second time constant at ``t_s = 0``, seconds.
-        K_viol: weight of the squared constraint violation (slack) in the QP; "very high" so that
-            the constraint is met whenever the actuator box allows it.
-        margin: extra clearance between the chassis footprint and the wall, metres.
-        weight_throttle: weight of ``(d - d_ref)^2`` in the interference norm.
-        weight_steering: weight of ``(s - s_ref)^2`` (normalised steering) in the norm.
-        footprint: ``"corners"`` uses the chassis corners (heading dependent, exact for a box);
-            ``"half_width"`` uses the car's half width only (ignores the heading).
-        scan_points: steering values (evenly spaced over ``[-1, 1]``) scanned to pick the
-            linearisation point when ``u_ref`` is unsafe.
-        hold_time: time the command is held (the control period), seconds; the condition is
-            also enforced at the state predicted after it. ``None`` uses the shield's
-            ``control_dt``; 0 disables the prediction (pure continuous-time condition).
-        sqp_iterations: maximum linearise-and-solve rounds per call (1 = linearise at ``u_ref``).
-        sqp_tol: stop re-linearising when the command moved less than this (normalised units).
-        fd_step: finite-difference step of the linearisation, in normalised command units.
-        activation_tol: ``u_ref`` passes untouched when ``psi(u_ref) >= -activation_tol`` for both
-            walls (no QP is solved), metres.
-        eps_abs: OSQP absolute tolerance.
-        eps_rel: OSQP relative tolerance.
-        max_iter: OSQP iteration limit per solve.
-        polishing: OSQP solution polishing (more exact active set, slower).
-    """
-
-    lambda1_0: float = 0.25
-    lambda2_0: float = 0.25
-    K_viol: float = 1.0e5
-    margin: float = 0.15
-    weight_throttle: float = 1.0
-    weight_steering: float = 1.0
-    footprint: str = "corners"
-    scan_points: int = 7
-    hold_time: float | None = None
-    sqp_iterations: int = 2
-    sqp_tol: float = 1e-3
-    fd_step: float = 1e-3
-    activation_tol: float = 0.0
-    eps_abs: float = 1e-5
-    eps_rel: float = 1e-5
-    max_iter: int = 60
-    polishing: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("lambda1_0", "lambda2_0", "margin"):
-            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
-                raise ConfigError(
-                    f"CBFConfig.{name} must be finite and >= 0, got {getattr(self, name)}"
-                )
-        for name in ("K_viol", "weight_throttle", "weight_steering", "fd_step", "eps_abs"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"CBFConfig.{name} must be > 0, got {getattr(self, name)}")
-        if self.footprint not in ("corners", "half_width"):
-            raise ConfigError(
-                f"CBFConfig.footprint must be 'corners' or 'half_width', got {self.footprint!r}"
-            )
-        if self.scan_points < 2:
-            raise ConfigError(f"CBFConfig.scan_points must be >= 2, got {self.scan_points}")
-        if self.sqp_iterations < 1:
-            raise ConfigError(f"CBFConfig.sqp_iterations must be >= 1, got {self.sqp_iterations}")
 
 
 @dataclass
@@ -524,69 +456,3 @@ class CBFShield:
         info["interference"] = float(np.linalg.norm(np.asarray(u) - np.asarray(u_ref)))
         self.last_info = info
         return np.asarray(u, dtype=float).copy(), info
-
-
-class ShieldedAgent:
-    """Any agent with its commands passed through a :class:`CBFShield`.
-
-    Args:
-        agent: the wrapped agent.
-        shield: a ready shield, or a :class:`CBFConfig` (or ``None`` for defaults) from which a
-            shield is built at :meth:`reset` for the context's track and car.
-    """
-
-    def __init__(self, agent, shield: CBFShield | CBFConfig | None = None):
-        self.agent = agent
-        self.name = f"{getattr(agent, 'name', type(agent).__name__)}+cbf"
-        if isinstance(shield, CBFShield):
-            self.shield: CBFShield | None = shield
-            self._config = shield.config
-        else:
-            self.shield = None
-            self._config = shield or CBFConfig()
-        self._t_s = shield.t_s if isinstance(shield, CBFShield) else 0.0
-        self._tire_t_s: float | None = shield.tire_t_s if isinstance(shield, CBFShield) else None
-        self.last_info: dict[str, Any] = {}
-        self.last_u_ref: np.ndarray | None = None
-
-    def set_t_s(self, t_s: float, tire_t_s: float | None = None) -> None:
-        """Curriculum time scale for the shield (lambda decay and tire model)."""
-        self._t_s = float(t_s)
-        self._tire_t_s = tire_t_s
-        if self.shield is not None:
-            self.shield.set_t_s(t_s, tire_t_s)
-
-    def reset(self, context: AgentContext, seed: int | None = None) -> None:
-        self.agent.reset(context, seed)
-        if (
-            self.shield is None
-            or self.shield.track is not context.track
-            or self.shield.car_params is not context.car
-        ):
-            acc = self.shield.accelerations if self.shield is not None else None
-            self.shield = CBFShield(
-                context.track,
-                context.car,
-                self._config,
-                accelerations=acc,
-                control_dt=float(context.control_dt),
-            )
-        else:
-            self.shield.reset()
-        self.shield.set_t_s(self._t_s, self._tire_t_s)
-
-    def act(self, observation: AgentObservation) -> np.ndarray:
-        if self.shield is None:
-            raise ConfigError("ShieldedAgent.act called before reset")
-        u_ref = clip_action(self.agent.act(observation))
-        self.last_u_ref = u_ref
-        u, info = self.shield.filter(observation.ego, u_ref)
-        self.last_info = info
-        return u
-
-
-def timed_filter(shield: CBFShield, state, u_ref) -> tuple[np.ndarray, dict[str, Any], float]:
-    """``shield.filter`` plus its wall time in microseconds (for the benchmark)."""
-    t0 = time.perf_counter()
-    u, info = shield.filter(state, u_ref)
-    return u, info, (time.perf_counter() - t0) * 1e6

@@ -31,14 +31,8 @@ from scipy.linalg import expm, solve_discrete_are
 
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.recovery import Recovery, RecoveryConfig
-from mjrace.control.reference import (
-    FallbackSpeedConfig,
-    FrontSlipLimit,
-    ReferenceErrors,
-    ReferencePath,
-    SpeedController,
-    SpeedControllerConfig,
-)
+from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
+from mjrace.control.speed_control import FrontSlipLimit, SpeedController, SpeedControllerConfig
 from mjrace.errors import ConfigError
 from mjrace.vehicle.tire import curriculum_tire
 

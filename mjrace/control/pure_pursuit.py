@@ -19,14 +19,8 @@ import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.recovery import Recovery, RecoveryConfig
-from mjrace.control.reference import (
-    FallbackSpeedConfig,
-    FrontSlipLimit,
-    ReferenceErrors,
-    ReferencePath,
-    SpeedController,
-    SpeedControllerConfig,
-)
+from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
+from mjrace.control.speed_control import FrontSlipLimit, SpeedController, SpeedControllerConfig
 from mjrace.errors import ConfigError
 
 
@@ -44,7 +38,7 @@ class PurePursuitConfig:
         fallback_speed: speed profile used without a racing line.
         recovery: the reverse manoeuvre that frees the car after a crash.
         slip_limit: the steering may ask the front tire for at most this multiple of its peak
-            slip angle (:class:`~mjrace.control.reference.FrontSlipLimit`; 0: no limit). Pure
+            slip angle (:class:`~mjrace.control.speed_control.FrontSlipLimit`; 0: no limit). Pure
             pursuit knows nothing of tire slip: without it, the full-lock corrections at speed
             spun the car on ``test-0`` from the grid (first lap 38.7 s, 16 wall contacts; with
             it 14.6 s, 3 contacts; from the centerline 11.46 s, no contact, either way).

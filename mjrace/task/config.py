@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from mjrace.control.cbf import CBFConfig
+from mjrace.control.cbf_config import CBFConfig
 from mjrace.control.targets import TargetConfig
 from mjrace.errors import ConfigError
 from mjrace.sim.lidar import LidarConfig

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mjrace.control.reference import wrap_angle
+from mjrace.control.frenet import wrap_angle
 from mjrace.control.targets import TargetConfig, make_target_provider
 from mjrace.task.config import ObservationConfig
 

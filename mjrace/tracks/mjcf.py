@@ -25,13 +25,10 @@ Layout (see :mod:`mjrace.collision` for the bitmasks):
 
 from __future__ import annotations
 
-import io
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
-from numpy.typing import ArrayLike
 
 from mjrace.collision import (
     GROUND_CONAFFINITY,
@@ -44,302 +41,21 @@ from mjrace.collision import (
 )
 from mjrace.errors import TrackError
 from mjrace.mjutil import compile_spec  # a World's callback must be off to compile
+from mjrace.tracks.mjcf_config import RGBA, TrackGeoms, TrackMjcfConfig
+from mjrace.tracks.mjcf_geometry import (
+    MeshSink,
+    mat_quat,
+    mesh_pieces,
+    ribbon_mesh,
+    surface_points,
+    visual_samples,
+    wall_mesh_pieces,
+    wall_segments,
+    yaw_quat,
+)
 from mjrace.tracks.track import Track
 
-RGBA = tuple[float, float, float, float]
-
-
-@dataclass(frozen=True)
-class TrackMjcfConfig:
-    """Sizes, resolutions and colours of the track model.
-
-    Attributes:
-        wall_height_m: wall height above the road surface.
-        wall_thickness_m: wall thickness (the boxes extend outward from the boundary).
-        wall_depth_m: how far the walls reach below the road surface (no gap at the bottom).
-        wall_segment_length_m: longest wall box on a track of ``reference_width_m`` (straights).
-        wall_sagitta_tol_m: largest allowed distance between a box chord and the boundary, on a
-            track of ``reference_width_m`` (sets the box length in curves).
-        wall_overlap_m: each box extends this far past both ends of its chord.
-        reference_width_m: road width at which the two lengths above apply; wider tracks scale
-            them by ``mean width / reference_width_m``.
-        max_wall_segments_per_side: cap on boxes per side; if exceeded the lengths are scaled up.
-        wall_sample_step_m: spacing of the dense boundary samples the chords are chosen from.
-        wall_ray_mesh_length_m: each side's ray/visual wall mesh is split into pieces about this
-            long (0: one mesh per side). ``mj_multiRay`` culls a geom by its bounding sphere
-            against the lidar range, so short pieces spare every ray the triangles of the far
-            parts of the track; one mesh per side made every ray test every wall triangle.
-        road_plane_margin_m: the road plane extends this far beyond the track's bounding box.
-        slab_length_m: length of a road slab along the centerline (elevation/banking only).
-        slab_thickness_m: thickness of a road slab.
-        slab_margin_m: slabs reach this far beyond the boundaries (under the walls).
-        kerb_width_m: width of the kerb stripes inside each boundary (visual only).
-        kerb_stripe_length_m: length of one red or white kerb stripe.
-        visual_step_m: spacing along s of the road and kerb mesh vertices.
-        max_visual_samples: cap on that sampling for long tracks.
-        visual_lift_m: height of the road ribbon above the road surface (avoids z-fighting).
-        line_width_m: width of the start/finish line and the checkpoint markers.
-        checkpoint_spacing_m: spacing of the checkpoint markers along s (0: none).
-        max_checkpoint_markers: cap on the number of checkpoint markers.
-        road_rgba: asphalt colour.
-        kerb_red_rgba: colour of the red kerb stripes.
-        kerb_white_rgba: colour of the white kerb stripes.
-        wall_rgba: wall colour.
-        ground_rgba: colour of the ground plane.
-        line_rgba: start/finish line colour.
-        checkpoint_rgba: checkpoint marker colour.
-        camera_fovy_deg: field of view of the overhead camera.
-        camera_margin: the overhead camera frames the track's bounding box times this.
-        light_height_m: height of the lights above the track (scaled by the track size).
-        cast_shadows: shadows (the main cost of software rendering).
-        timestep_s: physics step of a model made by :func:`build_track_spec`.
-        offscreen_size: (width, height) of the offscreen buffer of such a model.
-    """
-
-    wall_height_m: float = 0.5
-    wall_thickness_m: float = 0.3
-    wall_depth_m: float = 0.2
-    wall_segment_length_m: float = 2.0
-    wall_sagitta_tol_m: float = 0.02
-    wall_overlap_m: float = 0.05
-    reference_width_m: float = 7.0
-    max_wall_segments_per_side: int = 800
-    wall_ray_mesh_length_m: float = 20.0
-    wall_sample_step_m: float = 0.1
-    road_plane_margin_m: float = 20.0
-    slab_length_m: float = 2.0
-    slab_thickness_m: float = 0.3
-    slab_margin_m: float = 0.5
-    kerb_width_m: float = 0.4
-    kerb_stripe_length_m: float = 1.0
-    visual_step_m: float = 0.5
-    max_visual_samples: int = 6000
-    visual_lift_m: float = 0.003
-    line_width_m: float = 0.3
-    checkpoint_spacing_m: float = 10.0
-    max_checkpoint_markers: int = 200
-    road_rgba: RGBA = (0.25, 0.25, 0.27, 1.0)
-    kerb_red_rgba: RGBA = (0.8, 0.1, 0.1, 1.0)
-    kerb_white_rgba: RGBA = (0.95, 0.95, 0.95, 1.0)
-    wall_rgba: RGBA = (0.6, 0.62, 0.7, 1.0)
-    ground_rgba: RGBA = (0.3, 0.5, 0.25, 1.0)
-    line_rgba: RGBA = (1.0, 1.0, 1.0, 1.0)
-    checkpoint_rgba: RGBA = (0.2, 0.6, 1.0, 0.35)
-    camera_fovy_deg: float = 45.0
-    camera_margin: float = 1.1
-    light_height_m: float = 50.0
-    cast_shadows: bool = False
-    timestep_s: float = 0.005
-    offscreen_size: tuple[int, int] = (1280, 720)
-
-
-@dataclass
-class TrackGeoms:
-    """Names of what :func:`add_track_to_spec` added, to resolve ids after compile.
-
-    Attributes:
-        road: collision road geoms (``["road"]`` or slabs ``road_{i}``).
-        wall_left: left wall collision boxes, in order of s.
-        wall_right: right wall collision boxes, in order of s.
-        wall_left_visual: the left wall's ray/visual mesh geoms, in order of s.
-        wall_right_visual: the right wall's ray/visual mesh geoms, in order of s.
-        road_visual: road, kerb and ground visual geoms.
-        start_line: the start/finish line marker.
-        checkpoints: checkpoint marker geoms.
-        camera: the overhead camera.
-        lights: light names.
-        wall_left_s: ``(n, 2)`` start and end arc length of each left wall box.
-        wall_right_s: ``(n, 2)`` start and end arc length of each right wall box.
-    """
-
-    road: list[str] = field(default_factory=list)
-    wall_left: list[str] = field(default_factory=list)
-    wall_right: list[str] = field(default_factory=list)
-    wall_left_visual: list[str] = field(default_factory=list)
-    wall_right_visual: list[str] = field(default_factory=list)
-    road_visual: list[str] = field(default_factory=list)
-    start_line: str = "start_line"
-    checkpoints: list[str] = field(default_factory=list)
-    camera: str = "overhead"
-    lights: list[str] = field(default_factory=list)
-    wall_left_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    wall_right_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-
-    @property
-    def n_walls(self) -> int:
-        return len(self.wall_left) + len(self.wall_right)
-
-    def ids(self, model: mujoco.MjModel, names: list[str]) -> np.ndarray:
-        """Geom ids of ``names`` in a compiled ``model``."""
-        return np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names],
-                        dtype=int)
-
-    def wall_ids(self, model: mujoco.MjModel) -> np.ndarray:
-        """Ids of all wall collision boxes (left then right)."""
-        return self.ids(model, self.wall_left + self.wall_right)
-
-
-# ---------------------------------------------------------------------- geometry helpers
-def _surface(track: Track, s: np.ndarray, e: ArrayLike) -> np.ndarray:
-    """3-D road surface points ``(..., 3)`` at Frenet ``(s, e)`` (xy exact to the widths)."""
-    s = np.asarray(s, dtype=float)
-    e = np.broadcast_to(np.asarray(e, dtype=float), s.shape)
-    xy = track.to_cartesian(s, e)
-    z = track.elevation(s) + e * np.tan(track.banking(s))
-    return np.concatenate([xy, z[..., None]], axis=-1)
-
-
-def _yaw_quat(yaw: float) -> list[float]:
-    return [float(np.cos(0.5 * yaw)), 0.0, 0.0, float(np.sin(0.5 * yaw))]
-
-
-def _mat_quat(r: np.ndarray) -> list[float]:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).reshape(9))
-    return q.tolist()
-
-
-def _width_scale(track: Track, cfg: TrackMjcfConfig) -> float:
-    s = track.sample(1.0)
-    mean_w = float(np.mean(track.width_left(s) + track.width_right(s)))
-    return max(1.0, mean_w / cfg.reference_width_m)
-
-
-def _chords(sigma: np.ndarray, theta: np.ndarray, lmax: float, tol: float) -> np.ndarray:
-    """Greedy breakpoints: each chord at most ``lmax`` long with sagitta ``L dtheta / 8 <= tol``."""
-    n = len(sigma) - 1
-    idx = [0]
-    i = 0
-    while i < n:
-        j_len = int(np.searchsorted(sigma, sigma[i] + lmax, side="right")) - 1
-        # sagitta of an arc of length L turning by dtheta is about L * dtheta / 8
-        hi = min(max(j_len, i + 1), n)
-        cand = np.arange(i + 1, hi + 1)
-        sag = (sigma[cand] - sigma[i]) * (theta[cand] - theta[i]) / 8.0
-        ok = np.nonzero(sag <= tol)[0]
-        j = int(cand[ok[-1]]) if len(ok) else i + 1
-        # do not leave a sliver at the end
-        if n - j < 2 and j != n:
-            j = n
-        idx.append(j)
-        i = j
-    return np.asarray(idx, dtype=int)
-
-
-def wall_segments(
-    track: Track, side: str, cfg: TrackMjcfConfig
-) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Breakpoints of one wall: ``(s_break (k+1,), boundary points (k+1, 2))``, closed.
-
-    A third item holds the dense samples the breakpoints index: ``(s, points, idx)``.
-    """
-    scale = _width_scale(track, cfg)
-    step = max(cfg.wall_sample_step_m, track.length / 200000)
-    s = np.append(track.sample(step), track.length)
-    sign = 1.0 if side == "left" else -1.0
-    w = track.width_left(s) if side == "left" else track.width_right(s)
-    b = track.to_cartesian(s, sign * w)
-    d = np.diff(b, axis=0)
-    sigma = np.concatenate([[0.0], np.cumsum(np.linalg.norm(d, axis=1))])
-    hd = np.arctan2(d[:, 1], d[:, 0])
-    dth = np.abs(np.angle(np.exp(1j * np.diff(hd))))
-    theta = np.concatenate([[0.0, 0.0], np.cumsum(dth)])
-    lmax = cfg.wall_segment_length_m * scale
-    tol = cfg.wall_sagitta_tol_m * scale
-    for _ in range(20):
-        idx = _chords(sigma, theta, lmax, tol)
-        if len(idx) - 1 <= cfg.max_wall_segments_per_side:
-            break
-        lmax *= 1.3
-        tol *= 1.6
-    return s[idx], b[idx], (s, b, idx)
-
-
-# ---------------------------------------------------------------------- meshes
-def _strip_faces(n: int, closed: bool = True) -> np.ndarray:
-    """Triangles of a strip between vertex rows ``a_k = 2k`` and ``b_k = 2k+1``."""
-    k = np.arange(n if closed else n - 1)
-    k1 = (k + 1) % n
-    a, b, a1, b1 = 2 * k, 2 * k + 1, 2 * k1, 2 * k1 + 1
-    return np.concatenate([np.stack([a, b, a1], 1), np.stack([b, b1, a1], 1)])
-
-
-def _ribbon(p_left: np.ndarray, p_right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closed ribbon between two ``(n, 3)`` rows, faces facing up when left is to the left."""
-    v = np.empty((2 * len(p_left), 3))
-    v[0::2] = p_left
-    v[1::2] = p_right
-    return v, _strip_faces(len(p_left))
-
-
-def _pieces(p_left: np.ndarray, p_right: np.ndarray, mask: np.ndarray):
-    """Separate quads between consecutive samples ``k, k+1`` where ``mask[k]`` (open strips)."""
-    n = len(p_left)
-    ks = np.nonzero(mask)[0]
-    verts, faces = [], []
-    for j, k in enumerate(ks):
-        k1 = (k + 1) % n
-        verts.append(np.stack([p_left[k], p_right[k], p_left[k1], p_right[k1]]))
-        faces.append(4 * j + np.array([[0, 1, 2], [1, 3, 2]]))
-    if not verts:
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=int)
-    return np.concatenate(verts), np.concatenate(faces)
-
-
-def _wall_mesh_pieces(track: Track, s_b: np.ndarray, side: str, cfg: TrackMjcfConfig):
-    """Inner face, top and outer face of one wall over the breakpoints, as open strips of about
-    ``wall_ray_mesh_length_m`` each that together close the loop: a list of ``(v, f)``."""
-    s = s_b[:-1]
-    sign = 1.0 if side == "left" else -1.0
-    w = track.width_left(s) if side == "left" else track.width_right(s)
-    inner = _surface(track, s, sign * w)
-    outer = _surface(track, s, sign * (w + cfg.wall_thickness_m))
-    up = np.array([0.0, 0.0, 1.0])
-    rows = np.stack([inner - cfg.wall_depth_m * up, inner + cfg.wall_height_m * up,
-                     outer + cfg.wall_height_m * up, outer - cfg.wall_depth_m * up], axis=1)
-    n = len(s)
-    n_pieces = 1
-    if cfg.wall_ray_mesh_length_m > 0:
-        n_pieces = int(np.clip(round(track.length / cfg.wall_ray_mesh_length_m), 1, n))
-    # piece j spans breakpoints starts[j] .. starts[j + 1] (the last one wraps to breakpoint 0)
-    starts = np.unique(np.searchsorted(s, np.arange(n_pieces) * track.length / n_pieces))
-    ends = np.append(starts[1:], n)
-    pieces = []
-    for a, b in zip(starts, ends):
-        idx = np.arange(a, b + 1) % n
-        v = rows[idx].reshape(-1, 3)  # vertex 4k + r for row k of the piece
-        k = np.arange(len(idx) - 1)
-        faces = []
-        for r in range(3):
-            p, q, p1, q1 = 4 * k + r, 4 * k + r + 1, 4 * (k + 1) + r, 4 * (k + 1) + r + 1
-            faces += [np.stack([p, q, p1], 1), np.stack([q, q1, p1], 1)]
-        f = np.concatenate(faces)
-        pieces.append((v, f[:, ::-1] if side == "right" else f))
-    return pieces
-
-
-def _visual_s(track: Track, cfg: TrackMjcfConfig) -> np.ndarray:
-    return track.sample(max(cfg.visual_step_m, track.length / cfg.max_visual_samples))
-
-
-class _MeshSink:
-    """Adds meshes to a spec either inline (user vertices) or as STL files for export."""
-
-    def __init__(self, files: dict[str, bytes] | None) -> None:
-        self.files = files
-
-    def add(self, spec: mujoco.MjSpec, name: str, v: np.ndarray, f: np.ndarray) -> None:
-        if self.files is None:
-            m = spec.add_mesh(name=name, uservert=v.ravel().tolist(), userface=f.ravel().tolist())
-        else:
-            import trimesh  # only for export: importing it costs ~70 MB of RSS in every env process
-
-            buf = io.BytesIO()
-            trimesh.Trimesh(v, f, process=False).export(buf, file_type="stl")
-            fname = f"{name}.stl"
-            self.files[fname] = buf.getvalue()
-            m = spec.add_mesh(name=name, file=fname)
-        m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+__all__ = ["TrackGeoms", "TrackMjcfConfig", "add_track_to_spec", "build_track_spec", "export_track_mjcf", "wall_segments"]
 
 
 # ---------------------------------------------------------------------- spec assembly
@@ -375,13 +91,13 @@ def _add_walls(spec, track, side, cfg, geoms: TrackGeoms) -> np.ndarray:
         else:
             ss = s_dense[i:j + 1]
             w = track.width_left(ss) if side == "left" else track.width_right(ss)
-            z = _surface(track, ss, sign * w)[:, 2]
+            z = surface_points(track, ss, sign * w)[:, 2]
             z_lo, z_hi = float(z.min()) - cfg.wall_depth_m, float(z.max()) + cfg.wall_height_m
         name = f"wall_{side}_{k}"
         spec.worldbody.add_geom(
             name=name, type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=[float(centre_xy[0]), float(centre_xy[1]), 0.5 * (z_lo + z_hi)],
-            quat=_yaw_quat(float(np.arctan2(u[1], u[0]))),
+            quat=yaw_quat(float(np.arctan2(u[1], u[0]))),
             size=[0.5 * length + cfg.wall_overlap_m, 0.5 * t, 0.5 * (z_hi - z_lo)],
             contype=WALL_CONTYPE, conaffinity=WALL_CONAFFINITY, group=GROUP_WALL_COLLISION,
             rgba=list(cfg.wall_rgba), condim=3,
@@ -405,9 +121,9 @@ def _add_slabs(spec, track, cfg, geoms: TrackGeoms) -> None:
         sa, sb = edges[k], edges[k + 1]
         sm = 0.5 * (sa + sb)
         wl, wr = float(track.width_left(sm)), float(track.width_right(sm))
-        p_a, p_b = _surface(track, np.array(sa), 0.0), _surface(track, np.array(sb), 0.0)
+        p_a, p_b = surface_points(track, np.array(sa), 0.0), surface_points(track, np.array(sb), 0.0)
         tx = (p_b - p_a) / np.linalg.norm(p_b - p_a)
-        ly = _surface(track, np.array(sm), 1.0) - _surface(track, np.array(sm), -1.0)
+        ly = surface_points(track, np.array(sm), 1.0) - surface_points(track, np.array(sm), -1.0)
         ly -= tx * (ly @ tx)
         ly /= np.linalg.norm(ly)
         up = np.cross(tx, ly)
@@ -415,12 +131,12 @@ def _add_slabs(spec, track, cfg, geoms: TrackGeoms) -> None:
         w_out = max(wl, wr) + cfg.slab_margin_m
         half_len = 0.5 * (sb - sa) * (1.0 + kappa * w_out) + cfg.wall_overlap_m
         e_mid = 0.5 * (wl - wr)
-        top = _surface(track, np.array(sm), e_mid)
+        top = surface_points(track, np.array(sm), e_mid)
         centre = top - 0.5 * cfg.slab_thickness_m * up
         name = f"road_{k}"
         spec.worldbody.add_geom(
             name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=centre.tolist(),
-            quat=_mat_quat(np.stack([tx, ly, up], axis=1)),
+            quat=mat_quat(np.stack([tx, ly, up], axis=1)),
             size=[half_len, 0.5 * (wl + wr) + cfg.slab_margin_m, 0.5 * cfg.slab_thickness_m],
             contype=GROUND_CONTYPE, conaffinity=GROUND_CONAFFINITY, group=GROUP_ROAD,
             material="mjrace_road", condim=1,
@@ -446,7 +162,7 @@ def add_track_to_spec(
     """
     cfg = config or TrackMjcfConfig()
     geoms = TrackGeoms()
-    sink = _MeshSink(mesh_files)
+    sink = MeshSink(mesh_files)
     wb = spec.worldbody
     # ---- materials and textures
     spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -484,10 +200,10 @@ def add_track_to_spec(
                     group=GROUP_ROAD, material="mjrace_ground")
         geoms.road_visual.append("ground")
     # ---- visual road and kerbs
-    sv = _visual_s(track, cfg)
+    sv = visual_samples(track, cfg)
     lift = np.array([0.0, 0.0, cfg.visual_lift_m])
     wl, wr = track.width_left(sv), track.width_right(sv)
-    v, f = _ribbon(_surface(track, sv, wl) + lift, _surface(track, sv, -wr) + lift)
+    v, f = ribbon_mesh(surface_points(track, sv, wl) + lift, surface_points(track, sv, -wr) + lift)
     sink.add(spec, "road_visual", v, f)
     wb.add_geom(name="road_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="road_visual",
                 contype=0, conaffinity=0, group=GROUP_ROAD, material="mjrace_road")
@@ -496,9 +212,9 @@ def add_track_to_spec(
     kw = cfg.kerb_width_m
     for colour, mask in (("red", stripe), ("white", ~stripe)):
         parts = [
-            _pieces(_surface(track, sv, wl) + 2 * lift, _surface(track, sv, wl - kw) + 2 * lift,
+            mesh_pieces(surface_points(track, sv, wl) + 2 * lift, surface_points(track, sv, wl - kw) + 2 * lift,
                     mask),
-            _pieces(_surface(track, sv, -wr + kw) + 2 * lift, _surface(track, sv, -wr) + 2 * lift,
+            mesh_pieces(surface_points(track, sv, -wr + kw) + 2 * lift, surface_points(track, sv, -wr) + 2 * lift,
                     mask),
         ]
         v = np.concatenate([parts[0][0], parts[1][0]])
@@ -514,7 +230,7 @@ def add_track_to_spec(
     for side in ("left", "right"):
         s_b = _add_walls(spec, track, side, cfg, geoms)
         names = geoms.wall_left_visual if side == "left" else geoms.wall_right_visual
-        for k, (v, f) in enumerate(_wall_mesh_pieces(track, s_b, side, cfg)):
+        for k, (v, f) in enumerate(wall_mesh_pieces(track, s_b, side, cfg)):
             name = f"wall_{side}_visual_{k}"
             sink.add(spec, name, v, f)
             wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, contype=0,
@@ -523,9 +239,9 @@ def add_track_to_spec(
     # ---- markers
     def line(name: str, s: float, rgba: RGBA) -> None:
         wl0, wr0 = float(track.width_left(s)), float(track.width_right(s))
-        p = _surface(track, np.array(s), 0.5 * (wl0 - wr0)) + 3 * lift
+        p = surface_points(track, np.array(s), 0.5 * (wl0 - wr0)) + 3 * lift
         wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=p.tolist(),
-                    quat=_yaw_quat(float(track.heading(s))),
+                    quat=yaw_quat(float(track.heading(s))),
                     size=[0.5 * cfg.line_width_m, 0.5 * (wl0 + wr0), 0.002],
                     contype=0, conaffinity=0, group=GROUP_ROAD, rgba=list(rgba))
 

@@ -1,0 +1,98 @@
+"""The speed loop and the steering clamp shared by the tracking controllers (LQR, pure pursuit).
+
+:class:`SpeedController` is a PI loop with drag and rolling feed-forward on the reference speed;
+:class:`FrontSlipLimit` keeps the front tire's slip angle below its force peak.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjrace.errors import ConfigError
+from mjrace.vehicle.tire import curriculum_tire, peak_slip
+
+
+@dataclass(frozen=True)
+class SpeedControllerConfig:
+    """Longitudinal PI controller on the reference speed.
+
+    Attributes:
+        kp: proportional gain, throttle per m/s of speed error.
+        ki: integral gain, throttle per (m/s * s).
+        integral_limit: clamp of the integral term's contribution to the throttle (anti-windup).
+        feedforward: add the throttle that balances rolling resistance and drag at the reference
+            speed (from ``C_m1, C_m2, C_roll, C_d``).
+        preview_time: the reference speed is the minimum of the profile over the next
+            ``preview_time * vx`` metres, so that braking starts before a corner, seconds.
+        preview_samples: samples in that preview window.
+        speed_factor: scale applied to the profile speed (below 1 leaves a safety margin).
+        min_speed: floor of the reference speed so a car never stops on track, m/s.
+    """
+
+    kp: float = 0.5
+    ki: float = 0.2
+    integral_limit: float = 0.3
+    feedforward: bool = True
+    preview_time: float = 0.4
+    preview_samples: int = 5
+    speed_factor: float = 1.0
+    min_speed: float = 2.0
+
+
+class SpeedController:
+    """PI speed loop with drag feed-forward and anti-windup, returning throttle ``d``."""
+
+    def __init__(self, car, config: SpeedControllerConfig, dt: float):
+        self.car = car
+        self.config = config
+        self.dt = dt
+        self.integral = 0.0
+
+    def reset(self) -> None:
+        self.integral = 0.0
+
+    def throttle(self, vx: float, v_ref: float) -> float:
+        """Throttle in ``[-1, 1]`` driving ``vx`` towards ``v_ref``."""
+        cfg = self.config
+        err = v_ref - vx
+        ff = 0.0
+        if cfg.feedforward:
+            car = self.car
+            drive = float(car.C_m1) - float(car.C_m2) * max(v_ref, 0.0)
+            if drive > 1e-6:
+                ff = (float(car.C_roll) + float(car.C_d) * v_ref**2) / drive
+        if cfg.ki > 0:
+            self.integral += err * self.dt
+            lim = cfg.integral_limit / cfg.ki
+            self.integral = min(max(self.integral, -lim), lim)
+        return float(np.clip(ff + cfg.kp * err + cfg.ki * self.integral, -1.0, 1.0))
+
+
+class FrontSlipLimit:
+    """Clamps a steering angle so that the front tire's slip angle stays within ``factor`` times
+    the slip of its force peak (eq. 2's magic formula at ``tire_t_s``).
+
+    Steering past the peak buys no lateral force, only yaw excitation that spins the car at
+    speed; below ``min_speed`` (m/s) no limit applies (slip angles are ill-defined there). With
+    the body slip at the front axle ``beta_f = atan((v_y + l_f omega) / v_x)``, the front slip is
+    ``delta - beta_f``, so the allowed steering is ``beta_f +- factor * alpha_peak``.
+    """
+
+    def __init__(self, car, factor: float, min_speed: float, tire_t_s: float = 1.0) -> None:
+        if factor < 0:
+            raise ConfigError(f"slip limit factor must be >= 0, got {factor}")
+        bf, cf, _ = curriculum_tire(car.B_f, car.C_f, car.D_f, tire_t_s)
+        self.alpha = factor * peak_slip(bf, cf)
+        self.enabled = factor > 0
+        self.min_speed = float(min_speed)
+        self.l_f = float(car.l_f)
+
+    def clamp(self, delta: float, vx: float, vy: float, omega: float) -> float:
+        """``delta`` (rad) limited as above."""
+        if not self.enabled or vx <= self.min_speed:
+            return delta
+        beta_f = math.atan((vy + self.l_f * omega) / vx)
+        return min(max(delta, beta_f - self.alpha), beta_f + self.alpha)
