@@ -13,7 +13,6 @@ import math
 from typing import Any
 
 import pytest
-
 from golden import GOLDEN_DIR, golden_race, golden_tournament
 
 
