@@ -16,6 +16,13 @@ from typing import Any
 for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+# Offscreen rendering without set-up: MuJoCo picks its OpenGL backend once, when it is first
+# imported, from MUJOCO_GL; unset, it takes GLFW, which needs a display. With no display and no
+# choice made, take EGL (a GPU's, or Mesa's on the CPU). Must run before mujoco is imported.
+if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ["MUJOCO_GL"] = "egl"
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
 from mjrace.errors import MjraceError  # noqa: E402  (after the thread settings above)
 
 __version__ = "0.1.0"

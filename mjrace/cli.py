@@ -11,6 +11,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from mjrace import __version__
 from mjrace.errors import MjraceError
@@ -26,7 +27,11 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors exit with status 2 (argparse's own convention)."""
+    """An ArgumentParser whose usage errors are one line on stderr and exit status 2 (argparse's
+    own code), like every other error of the CLI; ``--help`` shows the usage."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

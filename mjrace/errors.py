@@ -32,3 +32,7 @@ class UnknownNameError(MjraceError, KeyError):
 
     def __str__(self) -> str:  # KeyError quotes its message; we want it plain.
         return str(self.args[0]) if self.args else ""
+
+
+class RenderError(MjraceError, RuntimeError):
+    """Rendering is impossible here (no OpenGL context); the message says what to set."""

@@ -1,9 +1,9 @@
-"""Copy trained policies into assets/policies/ and draw the training curves into docs/.
+"""Copy trained policies into mjrace/assets/policies/ and draw the training curves into docs/.
 
     python scripts/ship_policies.py [RUN_ROOT] [--suffix SUFFIX] [--ship-suffix S] [--methods ours,...]
                                     [--pick final|val-best]
 
-For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: assets/policies/<method><SUFFIX>.zip
+For each method with RUN_ROOT/<method><SUFFIX>/policy.zip: mjrace/assets/policies/<method><SUFFIX>.zip
 (actor weights and normalisation statistics, no optimiser), and beside it .curves.csv and
 .evaluation.csv (the run's curves and evaluation races). ``--pick val-best`` ships the run's
 ``policy_val_best.zip`` instead (the candidate ``mjrace select-checkpoint`` chose on the validation
@@ -63,7 +63,7 @@ def main() -> None:
     runs_root, sfx = Path(a.runs_root), a.suffix
     ship = sfx if a.ship_suffix is None else a.ship_suffix
     fig = ship.replace("-", "_")  # docs/training_curves_2m.png for --suffix -2m
-    dest = ROOT / "assets" / "policies"
+    dest = ROOT / "mjrace" / "assets" / "policies"
     dest.mkdir(parents=True, exist_ok=True)
     runs = {}
     for m in a.methods.split(","):

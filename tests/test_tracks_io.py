@@ -163,3 +163,48 @@ def test_scalar_widths_match_the_vectorised_ones():
     assert np.allclose(got[:, 0], track.width_left(s), atol=1e-12)
     assert np.allclose(got[:, 1], track.width_right(s), atol=1e-12)
     assert got[:, 0].min() < 2.2 and got[:, 0].max() > 3.8  # the widths really vary
+
+
+def _kinked_circle_csv(path, radius: float = 30.0, width: float = 7.0, n: int = 80):
+    """A circle of TUM rows with one point pushed outwards: the interpolated centerline's
+    radius dips below the inner width there, as at kinks of real centerlines."""
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    r = np.full(n, radius)
+    r[20] += 0.3
+    xy = np.stack([r * np.cos(th), r * np.sin(th)], axis=1)
+    rows = ["# x_m,y_m,w_tr_right_m,w_tr_left_m"] + [f"{x:.4f},{y:.4f},{width},{width}" for x, y in xy]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_folding_kink_is_repaired_and_reported(tmp_path):
+    from mjrace.cli import main
+    from mjrace.tracks.validate import validate_track
+
+    f = _kinked_circle_csv(tmp_path / "kink.csv")
+    with pytest.raises(TrackError, match="boundary folds"):
+        read_tum(f, repair_folds=False)
+    track = read_tum(f)
+    assert track.import_notes and all("narrowed" in n for n in track.import_notes)
+    validate_track(track)  # valid after the repair, with the strict cusp condition
+    s = track.sample(0.25)
+    kappa = track.curvature(s)
+    w_inner = np.where(kappa > 0, track.width_left(s), track.width_right(s))
+    assert np.max(np.abs(kappa) * w_inner) < 0.98
+    # only the inner side near the kink changed: the outer width and far points keep 7 m
+    wr, wl = track.widths_at_points
+    assert np.count_nonzero(np.minimum(wr, wl) < 7.0) <= 6
+    assert np.max(np.maximum(wr, wl)) == pytest.approx(7.0)
+    assert main(["track", "check", str(f)]) == 0
+
+
+def test_clean_file_is_not_repaired(tmp_path):
+    f = tmp_path / "circle.csv"
+    th = np.linspace(0.0, 2 * np.pi, 60, endpoint=False)
+    rows = ["# x_m,y_m,w_tr_right_m,w_tr_left_m"] + [
+        f"{40 * np.cos(t):.4f},{40 * np.sin(t):.4f},5,5" for t in th]
+    f.write_text("\n".join(rows) + "\n")
+    track = read_tum(f)
+    assert track.import_notes == []
+    wr, wl = track.widths_at_points
+    assert np.all(wr == 5.0) and np.all(wl == 5.0)

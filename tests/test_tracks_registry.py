@@ -10,6 +10,7 @@ import pytest
 
 from mjrace.cli import main
 from mjrace.errors import UnknownNameError
+from mjrace.resources import TRACKS_DIR
 from mjrace.tracks.generator import GeneratorConfig
 from mjrace.tracks.io import read_tum
 from mjrace.tracks.registry import (
@@ -21,7 +22,7 @@ from mjrace.tracks.registry import (
     training_seeds,
 )
 
-ASSETS = Path(__file__).resolve().parents[1] / "assets" / "tracks"
+ASSETS = TRACKS_DIR
 
 
 def test_paper16_composition():

@@ -341,7 +341,7 @@ def test_shipped_policy_drives_forward(method: str) -> None:
 
 @pytest.mark.parametrize("method", ["ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum"])
 def test_shipped_policy_is_the_one_its_selection_chose(method: str) -> None:
-    """assets/policies/<name>.selection.json: validation races only, the chosen candidate has the
+    """mjrace/assets/policies/<name>.selection.json: validation races only, the chosen candidate has the
     most wins (then laps), and the shipped file holds that candidate's step count."""
     from mjrace.agents.policy import POLICY_DIR, read_policy_file
     from mjrace.tracks.registry import SPECS

@@ -23,15 +23,15 @@ def _shipped_policy(method: str):
         rc = RecoveryConfig(enabled=bool(recovery))
         return PolicyAgent.from_file(path or POLICY_DIR / f"{method}.zip", name=method, recovery=rc)
 
-    make.__doc__ = f"Trained PPO policy of the '{method}' method (assets/policies/{method}.zip)."
+    make.__doc__ = f"Trained PPO policy of the '{method}' method (mjrace/assets/policies/{method}.zip)."
     return make
 
 
 #: The shipped policies: 2M steps (the paper's budget) on the car with its speed limiter, each the
 #: checkpoint its run did best with on the validation tracks (``mjrace select-checkpoint``;
-#: ``assets/policies/<name>.selection.json``).
+#: ``mjrace/assets/policies/<name>.selection.json``).
 _DESCRIPTIONS = {
-    "ours": "PPO + raceline MCTS, racing line in the observation, tire + CBF curriculum (assets/policies/ours.zip)",
+    "ours": "PPO + raceline MCTS, racing line in the observation, tire + CBF curriculum (mjrace/assets/policies/ours.zip)",
     "ours-no-cbf": "PPO + raceline MCTS, racing line in the observation, tire curriculum only",
     "thakkar": "Thakkar et al.: PPO + min-time MCTS, no racing line, no curriculum",
     "e2e": "end-to-end PPO: no planner, no racing line, no curriculum",

@@ -1,6 +1,6 @@
 """Trained policies as race agents, and the policy file they are read from.
 
-A shipped policy is one small zip (``assets/policies/<method>.zip``) with ``meta.json`` (method,
+A shipped policy is one small zip (``mjrace/assets/policies/<method>.zip``) with ``meta.json`` (method,
 network sizes, the method's environment overrides, observation normalisation statistics) and
 ``policy.pt`` (the actor's ``state_dict``, no optimiser). :class:`PolicyAgent` computes ITS OWN
 observation with an :class:`~mjrace.task.observation.Observer` built on the race's
@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from mjrace import resources
 from mjrace.control.agent import AgentContext, AgentObservation
 from mjrace.control.frenet import wrap_angle
 from mjrace.control.recovery import Recovery, RecoveryConfig
@@ -34,7 +35,7 @@ from mjrace.task.observation import Observer
 if TYPE_CHECKING:
     import torch
 
-POLICY_DIR = Path(__file__).resolve().parents[2] / "assets" / "policies"
+POLICY_DIR = resources.POLICIES_DIR
 FORMAT = "mjrace-policy-1"
 
 

@@ -23,9 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--track", default="test-0", help="registry name or TUM CSV file (default: test-0)")
     p.add_argument("--scale", type=float, default=1.0, help="scale factor of a track file")
     p.add_argument("--car", default="h2h", help="vehicle parameter set (default: h2h)")
-    p.add_argument("--agents", type=_agents, default=("mcts-lqr", "lqr"),
+    p.add_argument("--agents", type=_agents, default=("ours", "mcts-lqr"),
                    help="comma-separated agent names or policy .zip files (e.g. runs/ours/policy.zip), "
-                   "car 0 first (default: mcts-lqr,lqr)")
+                   "car 0 first (default: ours,mcts-lqr: the paper's system against its classical "
+                   "baseline)")
     p.add_argument("--laps", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--video", default=None, help="write an mp4 of the race here")
@@ -43,8 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "come to OUT/races.jsonl and summarised in OUT/summary.md. Re-running with the same OUT "
         "resumes.",
     )
-    t.add_argument("--agents", type=_agents, default=("mcts-lqr", "lqr", "pure-pursuit"),
-                   help="comma-separated agent names or policy .zip files")
+    t.add_argument("--agents", type=_agents, default=("ours", "ours-no-cbf", "thakkar", "e2e", "mcts-lqr"),
+                   help="comma-separated agent names or policy .zip files (default: the paper's five "
+                   "methods)")
     t.add_argument("--tracks", type=_agents, default=("test-0", "test-1"),
                    help="comma-separated tracks (default: test-0,test-1)")
     t.add_argument("--races", type=int, default=20, help="races per pair and track (default 20)")

@@ -55,7 +55,7 @@ class RaceSetup:
     track: str = "test-0"
     scale: float = 1.0
     car: str = "h2h"
-    agents: tuple[str, ...] = ("mcts-lqr", "lqr")
+    agents: tuple[str, ...] = ("ours", "mcts-lqr")
     laps: int = 3
     seed: int = 0
     start_side: str | None = None

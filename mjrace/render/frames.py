@@ -1,24 +1,35 @@
 """Offscreen frames of a race: chase, TV-style and overhead cameras, with a HUD.
 
-Rendering needs an OpenGL backend; :func:`ensure_gl_backend` sets ``MUJOCO_GL=egl`` when it is
-unset (EGL works on a GPU and, through Mesa's llvmpipe, on a CPU-only machine). It must run
-before ``mujoco`` creates its first GL context. Shadows and reflections are off: they are the
-main cost of software rendering.
+Rendering needs an OpenGL backend, which MuJoCo chooses from ``MUJOCO_GL`` when it is first
+imported: ``import mjrace`` sets ``MUJOCO_GL=egl`` when it is unset and there is no display (EGL
+works on a GPU and, through Mesa's llvmpipe, on a CPU-only machine). If no context can be made
+anyway (mujoco imported before mjrace, EGL libraries missing), :func:`make_renderer` raises a
+:class:`~mjrace.errors.RenderError` that says which variable to set. Shadows and reflections are
+off: they are the main cost of software rendering.
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from mjrace.errors import RenderError
+
 
 def ensure_gl_backend() -> str:
-    """Set ``MUJOCO_GL=egl`` if no backend is chosen; returns the backend in use."""
+    """Set ``MUJOCO_GL=egl`` if no backend is chosen; returns the backend in use (effective only
+    before mujoco is first imported, which ``import mjrace`` arranges)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     return os.environ["MUJOCO_GL"]
+
+
+#: What to do when no OpenGL context can be made.
+GL_HELP = ("set MUJOCO_GL=egl (GPU, or Mesa on the CPU: apt install libegl1 libegl-mesa0) or "
+           "MUJOCO_GL=osmesa before starting Python (with a display, MUJOCO_GL=glfw)")
 
 
 @dataclass(frozen=True)
@@ -46,7 +57,13 @@ def make_renderer(model, height: int, width: int):
 
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-    renderer = mujoco.Renderer(model, height=height, width=width)
+    try:
+        with warnings.catch_warnings():  # GLFW warns before failing; the error below says it all
+            warnings.simplefilter("ignore")
+            renderer = mujoco.Renderer(model, height=height, width=width)
+    except (mujoco.FatalError, RuntimeError, ImportError, AttributeError) as exc:
+        backend = os.environ.get("MUJOCO_GL", "<unset>")
+        raise RenderError(f"cannot render: no OpenGL context with MUJOCO_GL={backend} ({exc}); {GL_HELP}") from None
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
     return renderer

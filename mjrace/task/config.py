@@ -77,7 +77,7 @@ class EnvConfig:
     Attributes:
         track: registry name or TUM CSV path of the track.
         track_scale: scale factor applied to a track file.
-        car: vehicle parameter set (name in ``assets/cars`` or a file path).
+        car: vehicle parameter set (name in ``mjrace/assets/cars`` or a file path).
         n_cars: cars in the race (1: time trial, 2: head to head).
         physics_dt: physics step in seconds; ``None`` takes the car's validated default.
         control_dt: control period in seconds (one env step).

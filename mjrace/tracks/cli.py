@@ -55,7 +55,10 @@ def cmd_check(args) -> int:
     track = _load(args)
     if not str(args.track).lower().endswith(".csv"):
         validate_track(track)  # files are validated on reading
-    print(json.dumps(_summary(track), indent=2))
+    out = _summary(track)
+    if track.import_notes:
+        out["repairs"] = track.import_notes
+    print(json.dumps(out, indent=2))
     return 0
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mjrace.errors import TrackError
+from mjrace.tracks.repair import narrow_folding_widths
 from mjrace.tracks.track import Track
 from mjrace.tracks.validate import ValidationConfig, validate_track
 
@@ -55,6 +56,7 @@ def read_tum(
     name: str | None = None,
     validate: bool = True,
     validation: ValidationConfig | None = None,
+    repair_folds: bool = True,
 ) -> Track:
     """Read a TUM-format centerline CSV into a :class:`Track`.
 
@@ -66,6 +68,9 @@ def read_tum(
         validate: run :func:`~mjrace.tracks.validate.validate_track` (self-intersecting or
             folding boundaries); the error names the file.
         validation: tolerances of that check (default :data:`FILE_VALIDATION`).
+        repair_folds: narrow inner widths that would fold at kinks of the centerline
+            (:func:`~mjrace.tracks.repair.narrow_folding_widths`) before validating; each change
+            is listed in the track's ``import_notes``. ``False``: refuse such a file.
 
     Raises:
         TrackError: missing file, bad header, wrong column count, text/NaN/inf in a number
@@ -138,6 +143,11 @@ def read_tum(
             bank=geo[:, 5] if n_cols >= 6 else None,
             name=name or path.stem,
         )
+        notes: list[str] = []
+        if repair_folds:
+            track, repairs = narrow_folding_widths(track)
+            notes = [r.describe() for r in repairs]
+        track.import_notes = notes
         if validate:
             validate_track(track, config=validation or FILE_VALIDATION)
     except TrackError as exc:

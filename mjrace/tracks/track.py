@@ -134,6 +134,8 @@ class Track:
     ) -> None:
         self.name = name
         self.sampling = sampling or TrackSampling()
+        #: What an importer changed to make the file a valid track (e.g. narrowed widths).
+        self.import_notes: list[str] = []
         pts = np.asarray(xy, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise TrackError(f"track {name!r}: centerline must have shape (N, 2), got {pts.shape}")

@@ -1,6 +1,6 @@
 """Vehicle parameter sets of the dynamic bicycle model (paper eq. 2) and their files.
 
-A car is described by one YAML file in ``assets/cars/`` (or any path) holding the fields of
+A car is described by one YAML file in ``mjrace/assets/cars/`` (or any path) holding the fields of
 :class:`CarParams`. Names follow the paper, except the rolling resistance, which the paper calls
 ``C_r`` and which clashes with the rear Pacejka ``C_r``: it is ``C_roll`` here.
 """
@@ -15,11 +15,12 @@ from typing import Any
 
 import yaml
 
+from mjrace import resources
 from mjrace.errors import CarConfigError, UnknownNameError
 from mjrace.vehicle.tire import curriculum_tire
 
 #: Directory of the shipped parameter files.
-CARS_DIR = Path(__file__).resolve().parents[2] / "assets" / "cars"
+CARS_DIR = resources.CARS_DIR
 
 #: Gravity used for derived quantities (friction estimates); MuJoCo uses the model's gravity.
 GRAVITY = 9.81
@@ -168,7 +169,7 @@ def _check(p: CarParams, origin: str) -> None:
 
 
 def car_names() -> list[str]:
-    """Names of the shipped cars (files in ``assets/cars/``), sorted."""
+    """Names of the shipped cars (files in ``mjrace/assets/cars/``), sorted."""
     return sorted(p.stem for p in CARS_DIR.glob("*.yaml"))
 
 
