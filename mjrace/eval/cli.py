@@ -33,6 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=int, default=25)
     p.add_argument("--size", default="640x360", help="video frame size WxH")
     p.add_argument("--json", default=None, help="write the results as JSON here")
+    p.add_argument("--plot", default=None, help="write a PNG of the race here: each car's path "
+                   "coloured by speed, collisions and overtakes marked, speeds and lap times")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_race)
 
@@ -97,12 +99,25 @@ def _race(args: argparse.Namespace) -> int:
         parent = Path(args.json).parent
         if not parent.exists():
             raise MjraceError(f"JSON folder {str(parent)!r} does not exist")
+    trace = None
+    if args.plot is not None:
+        from mjrace.eval.trace import RaceTrace
+        from mjrace.render.race_plot import check_png_path
+
+        check_png_path(args.plot)
+        trace = RaceTrace()
     setup = RaceSetup(track=args.track, scale=args.scale, car=args.car, agents=args.agents,
                       laps=args.laps, seed=args.seed)
-    result = run_race(setup, video=args.video, video_config=video_cfg, progress=not args.no_progress)
+    result = run_race(setup, video=args.video, video_config=video_cfg, progress=not args.no_progress,
+                      trace=trace)
     print(format_table(result))
     if args.video:
         print(f"video: {args.video}")
+    if trace is not None:
+        from mjrace.render.race_plot import plot_race
+
+        plot_race(trace, args.plot)
+        print(f"plot: {args.plot}")
     if args.json:
         write_json_atomic(args.json, result)
         print(f"results: {args.json}")

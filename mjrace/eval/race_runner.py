@@ -8,6 +8,7 @@ behind, mean lateral distance from the racing line) and Thakkar et al.'s per-rac
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -17,10 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from mjrace.control.agent import AgentContext, AgentObservation, make_agent
+from mjrace.control.agent import Agent, AgentContext, AgentObservation, make_agent
 from mjrace.envs.config import EnvConfig, make_config
 from mjrace.envs.core import RaceCore
 from mjrace.errors import ConfigError, MjraceError
+from mjrace.eval.trace import RaceTrace
 
 #: Keys of each car's entry in the JSON results (the issue's contract).
 RESULT_KEYS = (
@@ -145,30 +147,23 @@ def alternating_side(k: int) -> str:
     return "left" if k % 2 == 0 else "right"
 
 
-def run_race(
-    setup: RaceSetup,
-    video: str | os.PathLike | None = None,
-    video_config: VideoConfig | None = None,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Race ``setup.agents`` against each other; returns the results dict.
+def lap_estimate(core: RaceCore) -> float:
+    """The racing line's lap time (s), or a lap at 5 m/s without a racing line."""
+    return getattr(core.raceline, "lap_time", None) or core.track.length / 5.0
 
-    The dict holds ``track``, ``car``, ``laps``, ``seed``, ``winner`` (agent name or None),
-    ``start_sides`` and ``cars`` (one entry per car with :data:`RESULT_KEYS` and more).
-    """
+
+def prepare_race(setup: RaceSetup, agents: list[Agent] | None = None) -> tuple[RaceCore, list[Agent]]:
+    """The reset :class:`RaceCore` of ``setup`` (laps, time limit, start sides) and its reset
+    agents; ``agents`` replaces building them from ``setup.agents`` (e.g. a human driver)."""
     if setup.start_side not in (None, "left", "right"):
         raise MjraceError(f"RaceSetup.start_side must be 'left', 'right' or None, got {setup.start_side!r}")
-    if video is not None:
-        video = check_video_path(video)
-    agents = [make_agent(name) for name in setup.agents]
+    if agents is None:
+        agents = [make_agent(name) for name in setup.agents]
     n = len(agents)
     base = make_config(EnvConfig(), track=setup.track, track_scale=setup.scale, car=setup.car, n_cars=n)
     cfg = make_config(base, **setup.env_overrides) if setup.env_overrides else base
     core = RaceCore(cfg)
-    lap_est = getattr(core.raceline, "lap_time", None) or core.track.length / 5.0
-    max_time = setup.laps * lap_est * setup.time_limit_factor + setup.time_limit_extra_s
-    import dataclasses
-
+    max_time = setup.laps * lap_estimate(core) * setup.time_limit_factor + setup.time_limit_extra_s
     core.race.config = dataclasses.replace(cfg.race, laps=setup.laps, max_time_s=max_time)
     core.reset(seed=setup.seed, car0_side=None if setup.start_side is None
                else (1.0 if setup.start_side == "left" else -1.0))
@@ -180,7 +175,43 @@ def run_race(
             ),
             seed=setup.seed + i,
         )
+    return core, agents
+
+
+def agent_actions(core: RaceCore, agents: list[Agent], actions: np.ndarray) -> np.ndarray:
+    """Ask every agent for its action at the current state; fills and returns ``actions``."""
+    states = core.world.car_states()
+    s_all = np.array([r.progress for r in core.race.records])
+    for i, agent in enumerate(agents):
+        ob = AgentObservation(
+            states=states, index=i, time=core.race.time, s=s_all,
+            vector=core.observations[i].copy(), lidar=core.lidar.ranges[i].copy(),
+        )
+        actions[i] = agent.act(ob)
+    return actions
+
+
+def run_race(
+    setup: RaceSetup,
+    video: str | os.PathLike | None = None,
+    video_config: VideoConfig | None = None,
+    progress: bool = True,
+    trace: RaceTrace | None = None,
+) -> dict[str, Any]:
+    """Race ``setup.agents`` against each other; returns the results dict.
+
+    The dict holds ``track``, ``car``, ``laps``, ``seed``, ``winner`` (agent name or None),
+    ``start_sides`` and ``cars`` (one entry per car with :data:`RESULT_KEYS` and more).
+    A :class:`~mjrace.eval.trace.RaceTrace` passed as ``trace`` is filled with every car's
+    path, speed and events (for :mod:`mjrace.render.race_plot`); it changes nothing else.
+    """
+    if video is not None:
+        video = check_video_path(video)
+    core, agents = prepare_race(setup)
+    n = len(agents)
     lanes = _LaneCounter(core, setup.n_lanes, setup.straight_kappa)
+    if trace is not None:
+        trace.start(core, setup.agents)
     recorder = None
     if video is not None:
         from mjrace.render.video import RaceRecorder
@@ -195,16 +226,11 @@ def run_race(
     actions = np.zeros((n, 2))
     try:
         while not core.race.finished:
-            states = core.world.car_states()
-            s_all = np.array([r.progress for r in core.race.records])
-            for i, agent in enumerate(agents):
-                ob = AgentObservation(
-                    states=states, index=i, time=core.race.time, s=s_all,
-                    vector=core.observations[i].copy(), lidar=core.lidar.ranges[i].copy(),
-                )
-                actions[i] = agent.act(ob)
+            agent_actions(core, agents, actions)
             before = [r.checkpoints_passed for r in core.race.records]
             core.step(actions)
+            if trace is not None:
+                trace.record(core)
             for i, rec in enumerate(core.race.records):
                 if rec.checkpoints_passed != before[i]:
                     gaps = [abs(o.progress - rec.progress) for j, o in enumerate(core.race.records) if j != i]
@@ -234,11 +260,13 @@ def run_race(
         "car": setup.car,
         "laps": setup.laps,
         "seed": setup.seed,
-        "raceline_lap_time_s": lap_est,
+        "raceline_lap_time_s": lap_estimate(core),
         "winner": None if winner is None else setup.agents[winner],
         "winner_index": winner,
         "cars": cars,
     }
+    if trace is not None:
+        trace.finish(result)
     core.close()
     return result
 

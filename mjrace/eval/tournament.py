@@ -6,7 +6,7 @@ Each finished race is appended to ``races.jsonl`` in the output folder as soon a
 stopped tournament resumes where it left off (races already in the file are skipped). The
 summary (wins, mean lap time, mean lateral distance from the racing line, wall collisions,
 opponent collisions from behind, per agent; and the win matrix) is written atomically to
-``summary.json`` and ``summary.md``.
+``summary.json`` and ``summary.md``, and the win matrix as a heat map to ``win_matrix.png``.
 """
 
 from __future__ import annotations
@@ -162,6 +162,10 @@ def run_tournament(
     tmp = out / "summary.md.tmp"
     tmp.write_text(format_summary(summary))
     os.replace(tmp, out / "summary.md")
+    from mjrace.render.race_plot import plot_win_matrix
+
+    png = plot_win_matrix(summary, out / "win_matrix.png.tmp")
+    os.replace(png, out / "win_matrix.png")
     return summary
 
 

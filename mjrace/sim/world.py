@@ -173,7 +173,9 @@ class World:
             self._track_geoms = add_track_to_spec(spec, self.track, track_config)
         else:
             from mjrace import collision as col
+            from mjrace.tracks.mjcf import add_skybox
 
+            add_skybox(spec)
             size = self.options.ground_size
             spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                              builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,

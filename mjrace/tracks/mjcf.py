@@ -19,8 +19,11 @@ Layout (see :mod:`mjrace.collision` for the bitmasks):
   ``"wall_left_visual_{k}"`` / ``"wall_right_visual_{k}"`` (group ``GROUP_WALL_RAY``): each
   side's wall as a few meshes about ``wall_ray_mesh_length_m`` long, which lidar rays hit cheaply
   instead of hundreds of boxes (``mj_multiRay`` skips the pieces beyond the lidar range).
-* **Markers**: ``"start_line"`` at ``s = 0`` and ``"checkpoint_{k}"`` every
-  ``checkpoint_spacing_m`` (visual only), two lights and an ``"overhead"`` camera.
+* **Markers**: a chequered start/finish band at ``s = 0`` (``"start_line"``, a white box,
+  with dark squares ``"start_square_{k}"``) and ``"checkpoint_{k}"`` every
+  ``checkpoint_spacing_m`` (visual only: ``contype = conaffinity = 0``, group ``GROUP_ROAD``,
+  which lidar rays ignore), two lights and an ``"overhead"`` camera.
+* **Sky**: a gradient skybox texture ``"mjrace_sky"`` and a matching horizon haze.
 """
 
 from __future__ import annotations
@@ -77,7 +80,12 @@ class TrackMjcfConfig:
         visual_step_m: spacing along s of the road and kerb mesh vertices.
         max_visual_samples: cap on that sampling for long tracks.
         visual_lift_m: height of the road ribbon above the road surface (avoids z-fighting).
-        line_width_m: width of the start/finish line and the checkpoint markers.
+        line_width_m: width of the checkpoint markers.
+        start_line_length_m: length along the road of the chequered start/finish band at
+            ``s = 0`` (a white box with black squares on it; visual only, group ``GROUP_ROAD``,
+            which lidar rays ignore).
+        start_square_m: side of one square of the band, about (rounded so that whole squares
+            fill the road width).
         checkpoint_spacing_m: spacing of the checkpoint markers along s (0: none).
         max_checkpoint_markers: cap on the number of checkpoint markers.
         road_rgba: asphalt colour.
@@ -85,8 +93,13 @@ class TrackMjcfConfig:
         kerb_white_rgba: colour of the white kerb stripes.
         wall_rgba: wall colour.
         ground_rgba: colour of the ground plane.
-        line_rgba: start/finish line colour.
+        line_rgba: colour of the start/finish band (its white squares).
+        start_square_rgba: colour of the band's dark squares.
         checkpoint_rgba: checkpoint marker colour.
+        sky_top_rgb: colour of the sky straight up (the skybox texture ``"mjrace_sky"``, a
+            gradient; without one the renderers show black above the horizon).
+        sky_horizon_rgb: colour of the sky at and below the horizon.
+        haze_rgba: colour the ground and sky fade to at the horizon (``visual.rgba.haze``).
         camera_fovy_deg: field of view of the overhead camera.
         camera_margin: the overhead camera frames the track's bounding box times this.
         light_height_m: height of the lights above the track (scaled by the track size).
@@ -115,6 +128,8 @@ class TrackMjcfConfig:
     max_visual_samples: int = 6000
     visual_lift_m: float = 0.003
     line_width_m: float = 0.3
+    start_line_length_m: float = 1.0
+    start_square_m: float = 0.5
     checkpoint_spacing_m: float = 10.0
     max_checkpoint_markers: int = 200
     road_rgba: RGBA = (0.25, 0.25, 0.27, 1.0)
@@ -123,7 +138,11 @@ class TrackMjcfConfig:
     wall_rgba: RGBA = (0.6, 0.62, 0.7, 1.0)
     ground_rgba: RGBA = (0.3, 0.5, 0.25, 1.0)
     line_rgba: RGBA = (1.0, 1.0, 1.0, 1.0)
+    start_square_rgba: RGBA = (0.05, 0.05, 0.05, 1.0)
     checkpoint_rgba: RGBA = (0.2, 0.6, 1.0, 0.35)
+    sky_top_rgb: tuple[float, float, float] = (0.33, 0.55, 0.85)
+    sky_horizon_rgb: tuple[float, float, float] = (0.85, 0.9, 0.95)
+    haze_rgba: RGBA = (0.85, 0.9, 0.95, 1.0)
     camera_fovy_deg: float = 45.0
     camera_margin: float = 1.1
     light_height_m: float = 50.0
@@ -143,7 +162,8 @@ class TrackGeoms:
         wall_left_visual: the left wall's ray/visual mesh geoms, in order of s.
         wall_right_visual: the right wall's ray/visual mesh geoms, in order of s.
         road_visual: road, kerb and ground visual geoms.
-        start_line: the start/finish line marker.
+        start_line: the start/finish band (white box) at ``s = 0``.
+        start_squares: the band's dark squares.
         checkpoints: checkpoint marker geoms.
         camera: the overhead camera.
         lights: light names.
@@ -158,6 +178,7 @@ class TrackGeoms:
     wall_right_visual: list[str] = field(default_factory=list)
     road_visual: list[str] = field(default_factory=list)
     start_line: str = "start_line"
+    start_squares: list[str] = field(default_factory=list)
     checkpoints: list[str] = field(default_factory=list)
     camera: str = "overhead"
     lights: list[str] = field(default_factory=list)
@@ -342,6 +363,16 @@ class _MeshSink:
 
 
 # ---------------------------------------------------------------------- spec assembly
+def add_skybox(spec: mujoco.MjSpec, config: TrackMjcfConfig | None = None) -> str:
+    """Add the gradient skybox texture ``"mjrace_sky"`` and the horizon haze to ``spec``."""
+    cfg = config or TrackMjcfConfig()
+    spec.add_texture(name="mjrace_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
+                     rgb1=list(cfg.sky_top_rgb), rgb2=list(cfg.sky_horizon_rgb))
+    spec.visual.rgba.haze = list(cfg.haze_rgba)
+    return "mjrace_sky"
+
+
 def _material(spec: mujoco.MjSpec, name: str, rgba: RGBA, texture: str | None = None,
               texrepeat: tuple[float, float] = (1.0, 1.0)) -> str:
     mat = spec.add_material(name=name, rgba=list(rgba))
@@ -448,6 +479,7 @@ def add_track_to_spec(
     sink = _MeshSink(mesh_files)
     wb = spec.worldbody
     # ---- materials and textures
+    add_skybox(spec, cfg)
     spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
                      rgb1=list(cfg.ground_rgba[:3]),
@@ -528,7 +560,30 @@ def add_track_to_spec(
                     size=[0.5 * cfg.line_width_m, 0.5 * (wl0 + wr0), 0.002],
                     contype=0, conaffinity=0, group=GROUP_ROAD, rgba=list(rgba))
 
-    line("start_line", 0.0, cfg.line_rgba)
+    # start/finish: a white band with dark squares on it, across the road at s = 0
+    wl0, wr0 = float(track.width_left(0.0)), float(track.width_right(0.0))
+    n_across = max(2, int(round((wl0 + wr0) / cfg.start_square_m)))
+    n_along = max(1, int(round(cfg.start_line_length_m / cfg.start_square_m)))
+    side_e, side_s = (wl0 + wr0) / n_across, cfg.start_line_length_m / n_along
+    yaw0 = float(track.heading(0.0))
+    t0 = np.array([np.cos(yaw0), np.sin(yaw0), 0.0])
+    p0 = _surface(track, np.array(0.0), 0.5 * (wl0 - wr0)) + 3 * lift
+    wb.add_geom(name="start_line", type=mujoco.mjtGeom.mjGEOM_BOX, pos=p0.tolist(),
+                quat=_yaw_quat(yaw0), size=[0.5 * cfg.start_line_length_m, 0.5 * (wl0 + wr0), 0.002],
+                contype=0, conaffinity=0, group=GROUP_ROAD, rgba=list(cfg.line_rgba))
+    for a in range(n_along):
+        for b in range(n_across):
+            if (a + b) % 2:
+                continue
+            e = wl0 - (b + 0.5) * side_e
+            ds = -0.5 * cfg.start_line_length_m + (a + 0.5) * side_s
+            p = _surface(track, np.array(0.0), e) + ds * t0 + 4 * lift
+            name = f"start_square_{len(geoms.start_squares)}"
+            wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=p.tolist(),
+                        quat=_yaw_quat(yaw0), size=[0.5 * side_s, 0.5 * side_e, 0.002],
+                        contype=0, conaffinity=0, group=GROUP_ROAD,
+                        rgba=list(cfg.start_square_rgba))
+            geoms.start_squares.append(name)
     if cfg.checkpoint_spacing_m > 0:
         n_cp = min(cfg.max_checkpoint_markers, int(track.length // cfg.checkpoint_spacing_m))
         for k in range(1, n_cp):
@@ -566,9 +621,6 @@ def build_track_spec(track: Track, config: TrackMjcfConfig | None = None,
     spec.visual.global_.offwidth, spec.visual.global_.offheight = cfg.offscreen_size
     spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
     spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
-    spec.add_texture(name="mjrace_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
-                     rgb1=[0.55, 0.7, 0.9], rgb2=[0.1, 0.15, 0.3])
     add_track_to_spec(spec, track, cfg, mesh_files)
     s = track.sample(1.0)
     xy = track.xy(s)
