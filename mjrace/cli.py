@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mjrace.vehicle.cli",
     "mjrace.raceline.cli",
     "mjrace.eval.cli",
+    "mjrace.render.cli",
     "mjrace.train.cli",
 )
 
