@@ -135,9 +135,13 @@ def test_viewer_race_drives_the_human_car_and_shows_lap_texts():
     from mjrace.eval.race_runner import agent_actions, prepare_race
 
     kb = KeyboardState()
-    setup = RaceSetup(track="oval", agents=("human", "lqr"), laps=2, seed=0)
+    setup = RaceSetup(track="oval", agents=("human", "lqr"), laps=2, seed=0,
+                      env_overrides={"race": {"grid_offset_m": 1.4}})
+    setup = viewer.with_human_rules(setup, viewer.ViewerConfig(human_stuck_time_s=15.0))
     core, agents = prepare_race(setup, viewer.make_agents(setup.agents, kb))
     try:
+        # a person gets longer to get going than the agents' 3 s; other overrides stay
+        assert core.race.config.stuck_time_s == 15.0 and core.race.config.grid_offset_m == 1.4
         actions = np.zeros((2, 2))
         _press(kb, KEY_UP, KEY_UP, KEY_UP, KEY_UP)
         for _ in range(50):

@@ -17,6 +17,7 @@ The viewer needs a desktop: without ``DISPLAY`` and ``WAYLAND_DISPLAY`` it raise
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import threading
 import time
@@ -54,6 +55,9 @@ class ViewerConfig:
         frame_rate_hz: most viewer syncs (frames) per wall-clock second.
         show_ui: show MuJoCo's side panels.
         keyboard: how key presses become the human's throttle and steering.
+        human_stuck_time_s: in a race with a human, a car counts as stuck after standing this
+            long (the race rules' ``stuck_time_s``, 3 s for the agents): a person needs longer
+            to get going, or to back out of a wall.
     """
 
     realtime: float = 1.0
@@ -61,12 +65,15 @@ class ViewerConfig:
     frame_rate_hz: float = 60.0
     show_ui: bool = False
     keyboard: KeyboardConfig = field(default_factory=KeyboardConfig)
+    human_stuck_time_s: float = 20.0
 
     def __post_init__(self) -> None:
         if not self.realtime > 0:
             raise MjraceError(f"ViewerConfig.realtime must be positive, got {self.realtime}")
         if self.max_time_s is not None and not self.max_time_s > 0:
             raise MjraceError(f"ViewerConfig.max_time_s must be positive, got {self.max_time_s}")
+        if not self.human_stuck_time_s > 0:
+            raise MjraceError(f"ViewerConfig.human_stuck_time_s must be positive, got {self.human_stuck_time_s}")
         if not self.frame_rate_hz > 0:
             raise MjraceError(f"ViewerConfig.frame_rate_hz must be positive, got {self.frame_rate_hz}")
 
@@ -179,6 +186,16 @@ def _result(core, setup: RaceSetup) -> dict[str, Any]:
             "cars": cars}
 
 
+def with_human_rules(setup: RaceSetup, cfg: ViewerConfig) -> RaceSetup:
+    """``setup`` with the stuck time of :attr:`ViewerConfig.human_stuck_time_s` (unless the
+    setup's own ``env_overrides`` set it)."""
+    race = setup.env_overrides.get("race", {})
+    if dataclasses.is_dataclass(race):
+        return setup  # a full RaceConfig given: its rules stand
+    race = {"stuck_time_s": cfg.human_stuck_time_s, **race}
+    return dataclasses.replace(setup, env_overrides={**setup.env_overrides, "race": race})
+
+
 def _set_chase_camera(handle, core, car: int) -> None:
     import mujoco
 
@@ -208,6 +225,8 @@ def run_viewer(setup: RaceSetup, config: ViewerConfig | None = None) -> dict[str
     keyboard = KeyboardState(cfg.keyboard)
     agents = make_agents(tuple(setup.agents), keyboard)
     human = next((i for i, n in enumerate(setup.agents) if n == HUMAN), None)
+    if human is not None:
+        setup = with_human_rules(setup, cfg)
     core, agents = prepare_race(setup, agents)
     import mujoco.viewer
 
