@@ -1,4 +1,5 @@
-"""``mjrace race`` (one race, table, JSON, video) and ``mjrace tournament``."""
+"""``mjrace race`` (one race, table, JSON, video, plot), ``mjrace tournament`` and ``mjrace view``
+(a race you drive in MuJoCo's viewer)."""
 
 from __future__ import annotations
 
@@ -34,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=int, default=25)
     p.add_argument("--size", default="640x360", help="video frame size WxH")
     p.add_argument("--json", default=None, help="write the results as JSON here")
+    p.add_argument("--plot", default=None, help="write a PNG of the race here: each car's path "
+                   "coloured by speed, collisions and overtakes marked, speeds and lap times")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_race)
 
@@ -57,6 +60,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--workers", type=int, default=1, help="processes racing side by side (default 1)")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=_tournament)
+
+    p = sub.add_parser(
+        "view",
+        help="drive car 0 with the arrow keys against an agent in MuJoCo's viewer (needs a desktop)",
+        description="Open MuJoCo's interactive viewer on a race and step it in real time. The agent "
+        "'human' is you: Up raises the throttle (latched), Down cuts it and then brakes, Left/Right "
+        "steer (each press adds steering that returns to straight by itself). Lap times and "
+        "standings are shown on screen; close the window to quit. Without a display it exits with "
+        "status 2 (record a video with mjrace race --video instead).",
+    )
+    p.add_argument("--track", default="test-0", help="registry name or TUM CSV file (default: test-0)")
+    p.add_argument("--scale", type=float, default=1.0, help="scale factor of a track file")
+    p.add_argument("--car", default="h2h", help="vehicle parameter set (default: h2h)")
+    p.add_argument("--agents", type=_agents, default=("human", "mcts-lqr"),
+                   help="comma-separated agents, car 0 first; 'human' is the keyboard "
+                   "(default: human,mcts-lqr)")
+    p.add_argument("--laps", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--realtime", type=float, default=1.0,
+                   help="race seconds per second of wall time (default 1: real time)")
+    p.add_argument("--max-time", type=float, default=None,
+                   help="close the viewer after this many seconds of race time (default: when the "
+                   "window is closed)")
+    p.add_argument("--ui", action="store_true", help="show MuJoCo's side panels")
+    p.set_defaults(func=_view)
 
 
 def _check_agents(agents) -> None:
@@ -99,12 +127,25 @@ def _race(args: argparse.Namespace) -> int:
         parent = Path(args.json).parent
         if not parent.exists():
             raise MjraceError(f"JSON folder {str(parent)!r} does not exist")
+    trace = None
+    if args.plot is not None:
+        from mjrace.eval.race_plot import check_png_path
+        from mjrace.eval.trace import RaceTrace
+
+        check_png_path(args.plot)
+        trace = RaceTrace()
     setup = RaceSetup(track=args.track, scale=args.scale, car=args.car, agents=args.agents,
                       laps=args.laps, seed=args.seed)
-    result = run_race(setup, video=args.video, video_config=video_cfg, progress=not args.no_progress)
+    result = run_race(setup, video=args.video, video_config=video_cfg, progress=not args.no_progress,
+                      trace=trace)
     print(format_table(result))
     if args.video:
         print(f"video: {args.video}")
+    if trace is not None:
+        from mjrace.eval.race_plot import plot_race
+
+        plot_race(trace, args.plot)
+        print(f"plot: {args.plot}")
     if args.json:
         write_json_atomic(args.json, result)
         print(f"results: {args.json}")
@@ -132,4 +173,32 @@ def _tournament(args: argparse.Namespace) -> int:
     summary = run_tournament(cfg, args.out, progress=not args.no_progress)
     print(format_summary(summary))
     print(f"results: {args.out}/races.jsonl, {args.out}/summary.md")
+    return 0
+
+
+def _view(args: argparse.Namespace) -> int:
+    from mjrace.eval.viewer import (  # lazy: start-up time
+        HUMAN,
+        ViewerConfig,
+        check_display,
+        run_viewer,
+    )
+
+    check_display()  # before anything slow: no desktop, no race
+    from mjrace.eval.race_runner import RaceSetup, format_table  # lazy: start-up time
+    from mjrace.task import assets  # lazy: start-up time
+
+    _check_agents([a for a in args.agents if a != HUMAN])
+    if args.laps < 1:
+        raise MjraceError(f"--laps must be >= 1, got {args.laps}")
+    assets.car(args.car)
+    assets.track(args.track, args.scale)
+    cfg = ViewerConfig(realtime=args.realtime, max_time_s=args.max_time, show_ui=args.ui)
+    setup = RaceSetup(track=args.track, scale=args.scale, car=args.car, agents=args.agents,
+                      laps=args.laps, seed=args.seed)
+    result = run_viewer(setup, cfg)
+    print(format_table(result))
+    v = result["viewer"]
+    rate = v["race_time_s"] / v["wall_time_s"] if v["wall_time_s"] > 0 else float("nan")
+    print(f"viewer: {v['race_time_s']:.1f} s of race in {v['wall_time_s']:.1f} s ({rate:.2f}x real time)")
     return 0

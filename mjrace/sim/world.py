@@ -22,7 +22,7 @@ import numpy as np
 from mjrace import collision as col
 from mjrace.errors import ConfigError
 from mjrace.mjutil import compile_spec
-from mjrace.tracks.mjcf import add_track_to_spec
+from mjrace.tracks.mjcf import add_skybox, add_track_to_spec
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, CarLook, CarNames, LidarLayout, add_car
 from mjrace.vehicle.dynamics import model_coeffs
@@ -173,6 +173,7 @@ class World:
         if self.track is not None:
             self._track_geoms = add_track_to_spec(spec, self.track, track_config)
         else:
+            add_skybox(spec)
             size = self.options.ground_size
             spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                              builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,

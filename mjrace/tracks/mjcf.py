@@ -19,8 +19,11 @@ Layout (see :mod:`mjrace.collision` for the bitmasks):
   ``"wall_left_visual_{k}"`` / ``"wall_right_visual_{k}"`` (group ``GROUP_WALL_RAY``): each
   side's wall as a few meshes about ``wall_ray_mesh_length_m`` long, which lidar rays hit cheaply
   instead of hundreds of boxes (``mj_multiRay`` skips the pieces beyond the lidar range).
-* **Markers**: ``"start_line"`` at ``s = 0`` and ``"checkpoint_{k}"`` every
-  ``checkpoint_spacing_m`` (visual only), two lights and an ``"overhead"`` camera.
+* **Markers**: a chequered start/finish band at ``s = 0`` (``"start_line"``, a white box,
+  with dark squares ``"start_square_{k}"``) and ``"checkpoint_{k}"`` every
+  ``checkpoint_spacing_m`` (visual only: ``contype = conaffinity = 0``, group ``GROUP_ROAD``,
+  which lidar rays ignore), two lights and an ``"overhead"`` camera.
+* **Sky**: a gradient skybox texture ``"mjrace_sky"`` and a matching horizon haze.
 """
 
 from __future__ import annotations
@@ -55,10 +58,23 @@ from mjrace.tracks.mjcf_geometry import (
 )
 from mjrace.tracks.track import Track
 
-__all__ = ["TrackGeoms", "TrackMjcfConfig", "add_track_to_spec", "build_track_spec", "export_track_mjcf", "wall_segments"]
+__all__ = [
+    "TrackGeoms", "TrackMjcfConfig", "add_skybox", "add_track_to_spec", "build_track_spec", "export_track_mjcf",
+    "wall_segments",
+]
 
 
 # ---------------------------------------------------------------------- spec assembly
+def add_skybox(spec: mujoco.MjSpec, config: TrackMjcfConfig | None = None) -> str:
+    """Add the gradient skybox texture ``"mjrace_sky"`` and the horizon haze to ``spec``."""
+    cfg = config or TrackMjcfConfig()
+    spec.add_texture(name="mjrace_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
+                     rgb1=list(cfg.sky_top_rgb), rgb2=list(cfg.sky_horizon_rgb))
+    spec.visual.rgba.haze = list(cfg.haze_rgba)
+    return "mjrace_sky"
+
+
 def _material(spec: mujoco.MjSpec, name: str, rgba: RGBA, texture: str | None = None,
               texrepeat: tuple[float, float] = (1.0, 1.0)) -> str:
     mat = spec.add_material(name=name, rgba=list(rgba))
@@ -165,6 +181,7 @@ def add_track_to_spec(
     sink = MeshSink(mesh_files)
     wb = spec.worldbody
     # ---- materials and textures
+    add_skybox(spec, cfg)
     spec.add_texture(name="mjrace_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
                      rgb1=list(cfg.ground_rgba[:3]),
@@ -245,7 +262,30 @@ def add_track_to_spec(
                     size=[0.5 * cfg.line_width_m, 0.5 * (wl0 + wr0), 0.002],
                     contype=0, conaffinity=0, group=GROUP_ROAD, rgba=list(rgba))
 
-    line("start_line", 0.0, cfg.line_rgba)
+    # start/finish: a white band with dark squares on it, across the road at s = 0
+    wl0, wr0 = float(track.width_left(0.0)), float(track.width_right(0.0))
+    n_across = max(2, int(round((wl0 + wr0) / cfg.start_square_m)))
+    n_along = max(1, int(round(cfg.start_line_length_m / cfg.start_square_m)))
+    side_e, side_s = (wl0 + wr0) / n_across, cfg.start_line_length_m / n_along
+    yaw0 = float(track.heading(0.0))
+    t0 = np.array([np.cos(yaw0), np.sin(yaw0), 0.0])
+    p0 = surface_points(track, np.array(0.0), 0.5 * (wl0 - wr0)) + 3 * lift
+    wb.add_geom(name="start_line", type=mujoco.mjtGeom.mjGEOM_BOX, pos=p0.tolist(),
+                quat=yaw_quat(yaw0), size=[0.5 * cfg.start_line_length_m, 0.5 * (wl0 + wr0), 0.002],
+                contype=0, conaffinity=0, group=GROUP_ROAD, rgba=list(cfg.line_rgba))
+    for a in range(n_along):
+        for b in range(n_across):
+            if (a + b) % 2:
+                continue
+            e = wl0 - (b + 0.5) * side_e
+            ds = -0.5 * cfg.start_line_length_m + (a + 0.5) * side_s
+            p = surface_points(track, np.array(0.0), e) + ds * t0 + 4 * lift
+            name = f"start_square_{len(geoms.start_squares)}"
+            wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=p.tolist(),
+                        quat=yaw_quat(yaw0), size=[0.5 * side_s, 0.5 * side_e, 0.002],
+                        contype=0, conaffinity=0, group=GROUP_ROAD,
+                        rgba=list(cfg.start_square_rgba))
+            geoms.start_squares.append(name)
     if cfg.checkpoint_spacing_m > 0:
         n_cp = min(cfg.max_checkpoint_markers, int(track.length // cfg.checkpoint_spacing_m))
         for k in range(1, n_cp):
@@ -283,9 +323,6 @@ def build_track_spec(track: Track, config: TrackMjcfConfig | None = None,
     spec.visual.global_.offwidth, spec.visual.global_.offheight = cfg.offscreen_size
     spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
     spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
-    spec.add_texture(name="mjrace_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
-                     rgb1=[0.55, 0.7, 0.9], rgb2=[0.1, 0.15, 0.3])
     add_track_to_spec(spec, track, cfg, mesh_files)
     s = track.sample(1.0)
     xy = track.xy(s)

@@ -41,7 +41,12 @@ class TrackMjcfConfig:
         visual_step_m: spacing along s of the road and kerb mesh vertices.
         max_visual_samples: cap on that sampling for long tracks.
         visual_lift_m: height of the road ribbon above the road surface (avoids z-fighting).
-        line_width_m: width of the start/finish line and the checkpoint markers.
+        line_width_m: width of the checkpoint markers.
+        start_line_length_m: length along the road of the chequered start/finish band at
+            ``s = 0`` (a white box with black squares on it; visual only, group ``GROUP_ROAD``,
+            which lidar rays ignore).
+        start_square_m: side of one square of the band, about (rounded so that whole squares
+            fill the road width).
         checkpoint_spacing_m: spacing of the checkpoint markers along s (0: none).
         max_checkpoint_markers: cap on the number of checkpoint markers.
         road_rgba: asphalt colour.
@@ -49,8 +54,13 @@ class TrackMjcfConfig:
         kerb_white_rgba: colour of the white kerb stripes.
         wall_rgba: wall colour.
         ground_rgba: colour of the ground plane.
-        line_rgba: start/finish line colour.
+        line_rgba: colour of the start/finish band (its white squares).
+        start_square_rgba: colour of the band's dark squares.
         checkpoint_rgba: checkpoint marker colour.
+        sky_top_rgb: colour of the sky straight up (the skybox texture ``"mjrace_sky"``, a
+            gradient; without one the renderers show black above the horizon).
+        sky_horizon_rgb: colour of the sky at and below the horizon.
+        haze_rgba: colour the ground and sky fade to at the horizon (``visual.rgba.haze``).
         camera_fovy_deg: field of view of the overhead camera.
         camera_margin: the overhead camera frames the track's bounding box times this.
         light_height_m: height of the lights above the track (scaled by the track size).
@@ -79,6 +89,8 @@ class TrackMjcfConfig:
     max_visual_samples: int = 6000
     visual_lift_m: float = 0.003
     line_width_m: float = 0.3
+    start_line_length_m: float = 1.0
+    start_square_m: float = 0.5
     checkpoint_spacing_m: float = 10.0
     max_checkpoint_markers: int = 200
     road_rgba: RGBA = (0.25, 0.25, 0.27, 1.0)
@@ -87,7 +99,11 @@ class TrackMjcfConfig:
     wall_rgba: RGBA = (0.6, 0.62, 0.7, 1.0)
     ground_rgba: RGBA = (0.3, 0.5, 0.25, 1.0)
     line_rgba: RGBA = (1.0, 1.0, 1.0, 1.0)
+    start_square_rgba: RGBA = (0.05, 0.05, 0.05, 1.0)
     checkpoint_rgba: RGBA = (0.2, 0.6, 1.0, 0.35)
+    sky_top_rgb: tuple[float, float, float] = (0.33, 0.55, 0.85)
+    sky_horizon_rgb: tuple[float, float, float] = (0.85, 0.9, 0.95)
+    haze_rgba: RGBA = (0.85, 0.9, 0.95, 1.0)
     camera_fovy_deg: float = 45.0
     camera_margin: float = 1.1
     light_height_m: float = 50.0
@@ -107,7 +123,8 @@ class TrackGeoms:
         wall_left_visual: the left wall's ray/visual mesh geoms, in order of s.
         wall_right_visual: the right wall's ray/visual mesh geoms, in order of s.
         road_visual: road, kerb and ground visual geoms.
-        start_line: the start/finish line marker.
+        start_line: the start/finish band (white box) at ``s = 0``.
+        start_squares: the band's dark squares.
         checkpoints: checkpoint marker geoms.
         camera: the overhead camera.
         lights: light names.
@@ -122,6 +139,7 @@ class TrackGeoms:
     wall_right_visual: list[str] = field(default_factory=list)
     road_visual: list[str] = field(default_factory=list)
     start_line: str = "start_line"
+    start_squares: list[str] = field(default_factory=list)
     checkpoints: list[str] = field(default_factory=list)
     camera: str = "overhead"
     lights: list[str] = field(default_factory=list)
