@@ -257,3 +257,16 @@ def test_race_record_counts_illegal_lane_changes(rival_gap_m: float, expected: i
     assert rec.checkpoints_passed == 3
     assert rec.illegal_lane_changes == expected
     assert race.summary()[0]["illegal_lane_changes"] == expected
+
+
+def test_collisions_after_a_cars_race_is_over_do_not_count():
+    """A finished car is out of the race: contacts it has afterwards are not its collisions."""
+    track = Track(np.array([[0, 0], [100, 0], [100, 50], [0, 50]], dtype=float) * 1.0, 6.0, 6.0)
+    race = Race(track, 2, RaceConfig())
+    race.reset()
+    race.records[0].done = True  # car 0's race is over
+    states = np.zeros((2, 6))
+    states[1, 0] = 1.0
+    race.update(states, 0.02, np.array([True, True]), np.array([[False, True], [True, False]]))
+    assert race.records[0].wall_collisions == 0 and race.records[0].opponent_collisions == 0
+    assert race.records[1].wall_collisions == 1 and race.records[1].opponent_collisions == 1

@@ -74,6 +74,9 @@ class RaceConfig:
         end_on_wall_collision: end a car's episode at its first wall collision.
         finish_all: after the winner finishes, keep racing until every car finishes (otherwise the
             race ends with the winner).
+        finished_stop_speed_mps: a car whose race is over brakes until its forward speed is below
+            this, then rolls with no input (``RaceCore``: a brake held at a standstill would
+            reverse it). Collisions after a car's race is over are not counted for it.
         lane_rule_lanes: lanes per checkpoint for counting illegal lane changes
             (:class:`~mjrace.sim.lane_rule.LaneChangeRule`).
         lane_rule_straight_kappa: |curvature| (1/m) under which a checkpoint counts as on a
@@ -99,6 +102,7 @@ class RaceConfig:
     rear_end_cone_deg: float = 45.0
     end_on_wall_collision: bool = False
     finish_all: bool = True
+    finished_stop_speed_mps: float = 0.5
     lane_rule_lanes: int = 5
     lane_rule_straight_kappa: float = 0.02
     lane_rule_range_m: float = 25.0
@@ -317,6 +321,7 @@ class Race:
         rows = states.tolist()
         track = self.track
         passed_before = [r.checkpoints_passed for r in self.records]
+        racing = [not r.done for r in self.records]  # collisions count only while racing
         for i, rec in enumerate(self.records):
             s_i, e_i = track.project_near(rows[i][0], rows[i][1], rec.s)
             d = (s_i - rec.s + half) % L - half
@@ -373,7 +378,7 @@ class Race:
         new_car = car_contact & ~self._car_contact
         self._car_contact = car_contact.copy()
         for i, rec in enumerate(self.records):
-            if new_wall[i]:
+            if new_wall[i] and racing[i]:
                 rec.wall_collisions += 1
                 ev.wall_hit[i] = True
                 if cfg.end_on_wall_collision and not rec.done:
@@ -383,10 +388,11 @@ class Race:
                 if not new_car[i, j]:
                     continue
                 for a in (i, j):
-                    self.records[a].opponent_collisions += 1
-                    ev.opponent_hit[a] = True
+                    if racing[a]:
+                        self.records[a].opponent_collisions += 1
+                        ev.opponent_hit[a] = True
                 striker = self._rear_end_striker(states, i, j)
-                if striker is not None:
+                if striker is not None and racing[striker]:
                     victim = j if striker == i else i
                     self.records[striker].opponent_collisions_from_behind += 1
                     self.records[victim].times_hit_from_behind += 1

@@ -187,10 +187,11 @@ class RaceCore:
         self.n_clipped += int(clipped.sum())
         a = np.clip(a, -1.0, 1.0)
         done_before = [r.done for r in self.race.records]
-        # Cars whose race is over coast to a stop.
+        # Cars whose race is over brake to a stop, then roll: braking at a standstill reverses.
+        stop = self.config.race.finished_stop_speed_mps
         for i, was_done in enumerate(done_before):
             if was_done:
-                a[i] = (-1.0, 0.0)
+                a[i] = (-1.0, 0.0) if self.states[i, 3] > stop else (0.0, 0.0)
         if self._shield(a):
             np.clip(a, -1.0, 1.0, out=a)
         self.world.step(a, validated=True)
