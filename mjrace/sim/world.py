@@ -355,7 +355,14 @@ class World:
         one control step. A diverging simulation sets :attr:`diverged` instead of raising.
 
         ``validated=True`` skips the shape/finiteness checks and the clipping, for callers that
-        already did both (the environments' :class:`~mjrace.task.core.RaceCore`)."""
+        already did both (the environments' :class:`~mjrace.task.core.RaceCore`). The same as
+        :meth:`set_inputs` then :meth:`advance`."""
+        self.set_inputs(actions, validated=validated)
+        self.advance()
+
+    def set_inputs(self, actions: np.ndarray | Sequence, *, validated: bool = False) -> None:
+        """Write ``actions`` ``(n_cars, 2)`` into the cars' tire-force inputs (held by every
+        physics step until the next call); ``validated`` as in :meth:`step`."""
         if validated:
             a = cast(np.ndarray, actions)  # validated callers pass the (n_cars, 2) array
         else:
@@ -375,11 +382,17 @@ class World:
         for u, (dd, ss), dmax in zip(self._forces.inputs, a.tolist(), self._delta_max_list):
             u[0] = dd
             u[1] = ss * dmax
+
+    def advance(self, nstep: int | None = None) -> None:
+        """Advance ``nstep`` physics steps (default: one control step) with the inputs of the
+        last :meth:`set_inputs`. A diverging simulation sets :attr:`diverged` (and a diverged
+        one is not stepped any more) instead of raising."""
         if self.diverged:
             return
+        n = self.n_substeps if nstep is None else int(nstep)
         d = self.data
         before = d.warning.number.tolist()
-        mujoco.mj_step(self.model, d, nstep=self.n_substeps)
+        mujoco.mj_step(self.model, d, nstep=n)
         after = d.warning.number.tolist()
         kind = None
         if after != before:
@@ -389,15 +402,15 @@ class World:
         elif not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
             self._diverge(f"non-finite state at t = {d.time:.3f} s")
         if self.options.visual_wheels and not self.diverged:
-            self._update_wheels()
+            self._update_wheels(self.control_dt if n == self.n_substeps else n * self.physics_dt)
 
     def _diverge(self, reason: str) -> None:
         self.diverged = True
         self.diverge_reason = reason
 
-    def _update_wheels(self) -> None:
-        """Advance each car's wheel spin angle by ``vx * control_dt / r`` (every control step;
-        the quaternions are written by :meth:`sync_visuals`, only when something renders)."""
+    def _update_wheels(self, dt: float) -> None:
+        """Advance each car's wheel spin angle by ``vx * dt / r`` (every control step; the
+        quaternions are written by :meth:`sync_visuals`, only when something renders)."""
         if not self.options.visual_wheels:
             return
         qp = self.data.qpos.tolist()
@@ -407,7 +420,7 @@ class World:
             vx = ((1.0 - 2.0 * (qy * qy + qz * qz)) * qv[b] + 2.0 * (qx * qy + qw * qz) * qv[b + 1]
                   + 2.0 * (qx * qz - qw * qy) * qv[b + 2])  # fmt: skip
             self._wheel_angle_list[i] = (
-                self._wheel_angle_list[i] + vx * self.control_dt / self._wheel_r_list[i]
+                self._wheel_angle_list[i] + vx * dt / self._wheel_r_list[i]
             ) % (2.0 * math.pi)
 
     def sync_visuals(self) -> None:

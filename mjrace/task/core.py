@@ -110,9 +110,14 @@ class RaceCore:
         self.start_sides = np.ones(self.n_cars)
         self.rng = np.random.default_rng()
         self.n_clipped = 0
+        self._pending: tuple[np.ndarray, np.ndarray, list[bool]] | None = None
         #: ``(n_cars, 6)`` car states after the last reset or step (World.car_states()).
         self.states = np.zeros((self.n_cars, 6))
         self.set_t_s(config.t_s)
+        if config.cbf.t_s is not None:  # the shield's own curriculum value (ShieldConfig.t_s)
+            for sh in self.shields:
+                if sh is not None:
+                    sh.set_t_s(config.cbf.t_s, tire_t_s=self.world.t_s)
 
     def _make_shields(self) -> list:
         cfg = self.config.cbf
@@ -143,6 +148,7 @@ class RaceCore:
         self.violation_sq[:] = 0.0
         self.interference[:] = 0.0
         self.n_clipped = 0
+        self._pending = None
         for sh in self.shields:
             if sh is not None:
                 sh.reset()
@@ -181,7 +187,18 @@ class RaceCore:
         return states is not None
 
     def step(self, actions: Any) -> StepResult:
-        """Apply ``actions`` ``(n_cars, 2)``, advance one control step, score every car."""
+        """Apply ``actions`` ``(n_cars, 2)``, advance one control step, score every car.
+
+        The same as :meth:`before_step`, ``world.advance()`` and :meth:`after_step` (the
+        dm_control task calls the halves around its physics step)."""
+        self.before_step(actions)
+        self.world.advance()
+        return self.after_step()
+
+    def before_step(self, actions: Any) -> np.ndarray:
+        """First half of :meth:`step`: validate and clip ``actions`` ``(n_cars, 2)``, let the
+        cars whose race is over coast, filter through the shields, and write the result into
+        the cars' inputs (``world.set_inputs``). Returns the actions the cars will hold."""
         a = self.validate_actions(actions, self.n_cars)
         clipped = np.array([abs(u) > 1.0 or abs(v) > 1.0 for u, v in a.tolist()])
         self.n_clipped += int(clipped.sum())
@@ -193,7 +210,17 @@ class RaceCore:
                 a[i] = (-1.0, 0.0)
         if self._shield(a):
             np.clip(a, -1.0, 1.0, out=a)
-        self.world.step(a, validated=True)
+        self.world.set_inputs(a, validated=True)
+        self._pending = (a, clipped, done_before)
+        return a.copy()
+
+    def after_step(self) -> StepResult:
+        """Second half of :meth:`step`, once the world has advanced one control step: the race
+        update (laps, collisions, ends), the lidar scan, the rewards and the observations."""
+        if self._pending is None:
+            raise RuntimeError("RaceCore.after_step needs a before_step first")
+        a, clipped, done_before = self._pending
+        self._pending = None
         n = self.n_cars
         if self.world.diverged:
             self.states = self.world.car_states()
