@@ -59,15 +59,21 @@ class ShieldConfig:
         cars: ``"ego"`` (car 0 only: the learner) or ``"all"``.
         shield: the shield's own parameters (:class:`~mjrace.control.cbf.CBFConfig`); its
             lambdas decay with the curriculum's ``t_s``.
+        t_s: the shield's own curriculum value at the start (lambdas ``lambda_i0 (1 - t_s)``,
+            eq. 6), independent of the tire's ``EnvConfig.t_s``; ``None`` follows
+            ``EnvConfig.t_s`` (at ``t_s = 1`` the shield no longer interferes).
     """
 
     enabled: bool = False
     cars: str = "ego"
     shield: CBFConfig = field(default_factory=CBFConfig)
+    t_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.cars not in ("ego", "all"):
             raise ConfigError(f"ShieldConfig.cars must be 'ego' or 'all', got {self.cars!r}")
+        if self.t_s is not None and not 0.0 <= self.t_s <= 1.0:
+            raise ConfigError(f"ShieldConfig.t_s must be None or in [0, 1], got {self.t_s}")
 
 
 @dataclass(frozen=True)
