@@ -19,10 +19,67 @@ from gymnasium import spaces
 from mjrace.agents import make_agent
 from mjrace.control.agent import Agent, AgentContext, AgentObservation
 from mjrace.task.config import EnvConfig, make_config
-from mjrace.task.core import RaceCore
+from mjrace.task.core import RaceCore, StepResult
 from mjrace.task.observation import OBS_FIELDS
 
 OpponentSpec = str | Agent | Callable[[AgentObservation], Any] | None
+
+
+def make_opponent(opponent: OpponentSpec) -> Agent | Callable[[AgentObservation], Any] | None:
+    """An opponent from its spec: an agent name (:func:`~mjrace.agents.make_agent`), an agent
+    or callable (as is), or ``None``."""
+    if opponent is None:
+        return None
+    if isinstance(opponent, str):
+        return make_agent(opponent)
+    return opponent
+
+
+def agent_context(core: RaceCore, index: int) -> AgentContext:
+    """The :class:`AgentContext` of car ``index`` of ``core`` (what an agent's ``reset`` gets)."""
+    return AgentContext(
+        track=core.track,
+        car=core.car,
+        index=index,
+        raceline=core.raceline,
+        control_dt=core.dt,
+        n_cars=core.n_cars,
+        extras={"core": core},
+    )
+
+
+def agent_observation(core: RaceCore, index: int) -> AgentObservation:
+    """What car ``index`` of ``core`` sees now, in the agent interface's form."""
+    return AgentObservation(
+        states=core.states.copy(),
+        index=index,
+        time=core.race.time,
+        s=np.array([r.progress for r in core.race.records]),
+        vector=core.observations[index].copy(),
+        lidar=core.lidar.ranges[index].copy(),
+    )
+
+
+def opponent_action(opponent: Agent | Callable[[AgentObservation], Any], ob: AgentObservation) -> np.ndarray:
+    """The opponent's ``[throttle, steering]`` for ``ob`` (``act`` of an agent, or the callable)."""
+    if hasattr(opponent, "act"):
+        return np.asarray(opponent.act(ob), dtype=float)
+    return np.asarray(opponent(ob), dtype=float)
+
+
+def race_info(core: RaceCore, res: StepResult | None) -> dict[str, Any]:
+    """The ``info`` of car 0 after a reset (``res`` None) or the step that gave ``res``: its
+    race figures, clipped actions, reward terms, the race summary when its race is over, and
+    the opponent's figures."""
+    info = core.car_info(0)
+    info["actions_clipped"] = core.n_clipped
+    if res is not None:
+        info["reward_terms"] = res.terms[0]
+        if res.done[0] or res.truncated[0]:
+            info["race"] = core.race.summary()
+    if core.n_cars > 1:
+        info["opponent"] = core.car_info(1)
+    return info
 
 
 class RaceEnv(gym.Env):
@@ -95,46 +152,22 @@ class RaceEnv(gym.Env):
 
     # ------------------------------------------------------------------ opponent
     def _make_opponent(self, opponent: OpponentSpec):
-        if opponent is None:
-            return None
-        if isinstance(opponent, str):
-            return make_agent(opponent)
-        return opponent
+        return make_opponent(opponent)
 
     def _context(self, index: int) -> AgentContext:
-        return AgentContext(
-            track=self.track,
-            car=self.core.car,
-            index=index,
-            raceline=self.raceline,
-            control_dt=self.dt,
-            n_cars=self.core.n_cars,
-            extras={"core": self.core},
-        )
+        return agent_context(self.core, index)
 
     def agent_observation(self, index: int) -> AgentObservation:
         """What car ``index`` sees now, in the agent interface's form."""
-        core = self.core
-        return AgentObservation(
-            states=core.states.copy(),
-            index=index,
-            time=core.race.time,
-            s=np.array([r.progress for r in core.race.records]),
-            vector=core.observations[index].copy(),
-            lidar=core.lidar.ranges[index].copy(),
-        )
+        return agent_observation(self.core, index)
 
     def set_opponent(self, opponent: OpponentSpec) -> None:
         """Replace the opponent (takes effect at the next reset)."""
         self._opponent = self._make_opponent(opponent)
 
     def _opponent_action(self) -> np.ndarray:
-        opp = self._opponent
-        assert opp is not None  # only called when there is an opponent
-        ob = self.agent_observation(1)
-        if hasattr(opp, "act"):
-            return np.asarray(opp.act(ob), dtype=float)
-        return np.asarray(opp(ob), dtype=float)
+        assert self._opponent is not None  # only called when there is an opponent
+        return opponent_action(self._opponent, self.agent_observation(1))
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -162,16 +195,7 @@ class RaceEnv(gym.Env):
         return res.obs[0], float(res.rewards[0]), terminated, truncated, info
 
     def _info(self, res) -> dict[str, Any]:
-        core = self.core
-        info = core.car_info(0)
-        info["actions_clipped"] = core.n_clipped
-        if res is not None:
-            info["reward_terms"] = res.terms[0]
-            if res.done[0] or res.truncated[0]:
-                info["race"] = core.race.summary()
-        if core.n_cars > 1:
-            info["opponent"] = core.car_info(1)
-        return info
+        return race_info(self.core, res)
 
     # ------------------------------------------------------------------ render
     def render(self):
