@@ -1,19 +1,27 @@
-"""A dm_control-style task suite for mjrace.
+"""mjrace's dm_control task suite: ``control.Environment`` s over a ``mujoco.Physics``.
 
     from mjrace import suite
-    env = suite.load("race", "head_to_head")       # a dm_env.Environment
+    env = suite.load("race", "head_to_head", task_kwargs={"random": 0})
     time_step = env.reset()
+    env.physics.named.data.qpos["car0_free"]          # dm_control's named accessors
+    pixels = env.physics.render(camera_id="car0_chase")
 
 Domains are modules of this package with a ``SUITE`` (a ``dm_control.utils.containers.TaggedTasks``)
 of task functions; :data:`ALL_TASKS` lists ``(domain, task)`` pairs and :data:`TAGS` the tags.
+Importing the suite picks ``MUJOCO_GL=egl`` unless a backend is already chosen (dm_control reads
+it once, when it is first imported).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from mjrace.errors import UnknownNameError
-from mjrace.suite import race
+from mjrace.render.frames import ensure_gl_backend
+
+ensure_gl_backend()  # before dm_control's first import: it picks its OpenGL backend then
+
+from mjrace.errors import UnknownNameError  # noqa: E402
+from mjrace.suite import race  # noqa: E402
 
 _DOMAINS = {"race": race}
 
@@ -33,12 +41,14 @@ def load(
     task_name: str,
     task_kwargs: dict[str, Any] | None = None,
     environment_kwargs: dict[str, Any] | None = None,
-):
-    """A ``dm_env.Environment`` for ``domain_name``/``task_name``.
+) -> race.RaceEnvironment:
+    """The ``control.Environment`` of ``domain_name``/``task_name``.
 
     Args:
-        task_kwargs: keyword arguments of the task function (e.g. ``random`` seed, ``opponent``).
-        environment_kwargs: environment configuration overrides (fields of
+        task_kwargs: keyword arguments of the task function (``random``: seed;
+            ``opponent``: an agent name, agent or callable).
+        environment_kwargs: ``control.Environment`` arguments (``time_limit``,
+            ``flat_observation``) and environment configuration overrides (fields of
             :class:`~mjrace.task.config.EnvConfig`, e.g. ``{"reward": {"k_time": 1.0}}``).
     """
     if domain_name not in _DOMAINS:
