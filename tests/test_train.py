@@ -364,15 +364,15 @@ def test_a_policy_file_races_by_its_path(tmp_path: Path, capsys) -> None:
     from mjrace.cli import main
 
     pol = tmp_path / "my_run_policy.zip"
-    shutil.copyfile(POLICY_DIR / "e2e.zip", pol)
+    shutil.copyfile(POLICY_DIR / "ours.zip", pol)
     assert is_agent(str(pol)) and not is_agent(str(tmp_path / "none.zip"))
-    assert make_agent(str(pol)).meta["method"] == "e2e"
+    assert make_agent(str(pol)).meta["method"] == "ours"
     out = tmp_path / "race.json"
-    assert main(["race", "--agents", f"{pol},pure-pursuit", "--track", "test-1", "--laps", "1",
+    assert main(["race", "--agents", str(pol), "--track", "test-1", "--laps", "1",
                  "--json", str(out), "--no-progress"]) == 0
     result = json.loads(out.read_text())
-    assert [c["agent"] for c in result["cars"]] == [str(pol), "pure-pursuit"]
-    assert result["cars"][0]["progress_m"] > 20.0
+    assert [c["agent"] for c in result["cars"]] == [str(pol)]
+    assert result["cars"][0]["laps_completed"] == 1  # ours laps test-1 alone
     assert main(["race", "--agents", f"{tmp_path / 'none.zip'},lqr", "--no-progress"]) == 2
     assert "policy .zip" in capsys.readouterr().err
 

@@ -1,11 +1,16 @@
-"""A dm_control-style task suite for mjrace.
+"""mjrace's dm_control task suite: ``control.Environment`` s over a ``mujoco.Physics``.
 
     from mjrace import suite
-    env = suite.load("race", "head_to_head")       # a dm_env.Environment
+    env = suite.load("race", "head_to_head", task_kwargs={"random": 0})
     time_step = env.reset()
+    env.physics.named.data.qpos["car0_free"]          # dm_control's named accessors
+    pixels = env.physics.render(camera_id="car0_chase")
 
 Domains are modules of this package with a ``SUITE`` (a ``dm_control.utils.containers.TaggedTasks``)
 of task functions; :data:`ALL_TASKS` lists ``(domain, task)`` pairs and :data:`TAGS` the tags.
+The OpenGL backend: ``import mjrace`` (which every ``mjrace.suite`` import runs first) picks
+``MUJOCO_GL=egl`` when none is chosen and there is no display; with a display, dm_control's
+viewer gets its GLFW window.
 """
 
 from __future__ import annotations
@@ -33,12 +38,14 @@ def load(
     task_name: str,
     task_kwargs: dict[str, Any] | None = None,
     environment_kwargs: dict[str, Any] | None = None,
-):
-    """A ``dm_env.Environment`` for ``domain_name``/``task_name``.
+) -> race.RaceEnvironment:
+    """The ``control.Environment`` of ``domain_name``/``task_name``.
 
     Args:
-        task_kwargs: keyword arguments of the task function (e.g. ``random`` seed, ``opponent``).
-        environment_kwargs: environment configuration overrides (fields of
+        task_kwargs: keyword arguments of the task function (``random``: seed;
+            ``opponent``: an agent name, agent or callable).
+        environment_kwargs: ``control.Environment`` arguments (``time_limit``,
+            ``flat_observation``) and environment configuration overrides (fields of
             :class:`~mjrace.task.config.EnvConfig`, e.g. ``{"reward": {"k_time": 1.0}}``).
     """
     if domain_name not in _DOMAINS:
