@@ -131,3 +131,30 @@ def test_reference_fast_paths_equal_the_vectorised_ones(setup):
             got_s, got_e = ref.project_path(p) if rl is not None else ref.project_center(p)
             want_s, want_e = path.to_frenet(p)
             assert got_s == pytest.approx(float(want_s), abs=1e-6) and got_e == pytest.approx(0.4, abs=1e-6)
+
+
+def test_rear_slip_guard_brakes_only_near_the_rear_peak():
+    """The guard leaves the throttle alone below its fraction of the rear's peak slip, caps it in
+    between and asks for the configured brake at the peak; slow cars are not guarded."""
+    import math
+
+    from mjrace.control.speed_control import RearSlipGuard
+    from mjrace.vehicle import load_car
+
+    car = load_car("formula")
+    g = RearSlipGuard(car, guard=0.8, brake=0.5, min_speed=5.0)
+    vx = 28.0
+
+    def vy_for(ratio: float) -> float:  # rear slip = ratio * peak, with no yaw rate
+        return -vx * math.tan(ratio * g.alpha_peak)
+
+    assert g.cap(0.9, vx, vy_for(0.5), 0.0) == 0.9 and not g.active
+    mid = g.cap(0.9, vx, vy_for(0.9), 0.0)
+    assert g.active and -0.5 < mid < 0.9
+    assert g.cap(0.9, vx, vy_for(1.0), 0.0) == pytest.approx(-0.5)
+    assert g.cap(0.9, vx, vy_for(1.5), 0.0) == pytest.approx(-0.5)   # beyond the peak: full brake
+    assert g.cap(-1.0, vx, vy_for(1.0), 0.0) == -1.0                  # never less braking
+    assert g.cap(0.9, 3.0, vy_for(1.0) * 3.0 / vx, 0.0) == 0.9        # below min_speed
+    assert RearSlipGuard(car, guard=0.0, brake=0.5, min_speed=5.0).cap(0.9, vx, vy_for(1.0), 0.0) == 0.9
+    with pytest.raises(ConfigError):
+        RearSlipGuard(car, guard=1.0, brake=0.5, min_speed=5.0)

@@ -32,7 +32,12 @@ from scipy.linalg import expm, solve_discrete_are
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
-from mjrace.control.speed_control import FrontSlipLimit, SpeedController, SpeedControllerConfig
+from mjrace.control.speed_control import (
+    FrontSlipLimit,
+    RearSlipGuard,
+    SpeedController,
+    SpeedControllerConfig,
+)
 from mjrace.errors import ConfigError
 from mjrace.vehicle.tire import curriculum_tire
 
@@ -70,7 +75,12 @@ class LQRConfig:
         slip_limit: the steering may ask the front tire for at most this multiple of its peak
             slip angle ``tan(pi / 2C) / B`` (beyond the peak the lateral force falls and the car
             ploughs on; a large LQR error otherwise commands full lock at speed); 0 disables.
-        slip_limit_min_speed: below this speed (m/s) the slip limit does not apply.
+        slip_limit_min_speed: below this speed (m/s) the slip limit and the rear slip guard do
+            not apply.
+        rear_slip_guard: beyond this fraction of the rear tire's peak slip the throttle is capped,
+            down to ``-rear_slip_brake`` at the peak (:class:`~mjrace.control.speed_control.RearSlipGuard`;
+            0 disables it).
+        rear_slip_brake: the brake the guard asks for at the rear's peak slip.
     """
 
     q_e1: float = 1.0
@@ -90,6 +100,8 @@ class LQRConfig:
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     slip_limit: float = 1.0
     slip_limit_min_speed: float = 5.0
+    rear_slip_guard: float = 0.85
+    rear_slip_brake: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
@@ -203,6 +215,8 @@ class LQRAgent:
         self.speed = SpeedController(car, self.config.speed, self.dt)
         self._slip = FrontSlipLimit(car, self.config.slip_limit, self.config.slip_limit_min_speed,
                                     self.config.tire_t_s)
+        self._rear = RearSlipGuard(car, self.config.rear_slip_guard, self.config.rear_slip_brake,
+                                   self.config.slip_limit_min_speed, self.config.tire_t_s)
         self._r_min = float(car.turning_radius)
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
@@ -273,5 +287,5 @@ class LQRAgent:
         delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         steer = delta / float(self.car.delta_max)
         v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
-        throttle = self.speed.throttle(vx, v_ref)
+        throttle = self._rear.cap(self.speed.throttle(vx, v_ref), vx, float(st[4]), float(st[5]))
         return clip_action([throttle, steer])

@@ -1,7 +1,8 @@
-"""The speed loop and the steering clamp shared by the tracking controllers (LQR, pure pursuit).
+"""The speed loop and the slip guards shared by the tracking controllers (LQR, pure pursuit).
 
 :class:`SpeedController` is a PI loop with drag and rolling feed-forward on the reference speed;
-:class:`FrontSlipLimit` keeps the front tire's slip angle below its force peak.
+:class:`FrontSlipLimit` keeps the front tire's slip angle below its force peak;
+:class:`RearSlipGuard` brakes when the rear tire nears its peak (the car would spin).
 """
 
 from __future__ import annotations
@@ -96,3 +97,45 @@ class FrontSlipLimit:
             return delta
         beta_f = math.atan((vy + self.l_f * omega) / vx)
         return min(max(delta, beta_f - self.alpha), beta_f + self.alpha)
+
+
+class RearSlipGuard:
+    """Caps the throttle when the rear tire's slip angle nears the slip of its force peak.
+
+    A speed profile planned at the tire's peak (the g-g-v of eq. 2) leaves the rear no reserve:
+    at speed a small disturbance saturates it, the rear slides out and the car spins (seen on a
+    full-size car at 28 m/s in a 66 m corner). Beyond ``guard`` times the peak slip
+    ``tan(pi / 2C) / B`` (eq. 2 at ``tire_t_s``) the throttle is capped, falling linearly to
+    ``-brake`` at the peak: slowing down lowers the lateral force a corner needs (``m v^2 kappa``)
+    and, in eq. 2, braking through the drivetrain takes nothing from the rear's lateral force.
+    Below ``min_speed`` (m/s) it does nothing; ``guard <= 0`` disables it.
+    """
+
+    def __init__(self, car, guard: float, brake: float, min_speed: float, tire_t_s: float = 1.0) -> None:
+        if guard >= 1.0:
+            raise ConfigError(f"rear slip guard must be < 1 (a fraction of the peak slip), got {guard}")
+        if not 0.0 <= brake <= 1.0:
+            raise ConfigError(f"rear slip guard brake must be in [0, 1], got {brake}")
+        br, cr, _ = curriculum_tire(car.B_r, car.C_r, car.D_r, tire_t_s)
+        self.alpha_peak = peak_slip(br, cr)
+        self.enabled = guard > 0.0
+        self.guard = float(guard)
+        self.brake = float(brake)
+        self.min_speed = float(min_speed)
+        self.l_r = float(car.l_r)
+        self.active = False
+
+    def cap(self, throttle: float, vx: float, vy: float, omega: float) -> float:
+        """``throttle`` capped as above (``self.active`` says whether the cap bit)."""
+        self.active = False
+        if not self.enabled or vx <= self.min_speed:
+            return throttle
+        ratio = abs(math.atan((omega * self.l_r - vy) / vx)) / self.alpha_peak
+        if ratio <= self.guard:
+            return throttle
+        frac = min(1.0, (ratio - self.guard) / (1.0 - self.guard))
+        cap = 1.0 - frac * (1.0 + self.brake)
+        if throttle > cap:
+            self.active = True
+            return cap
+        return throttle
