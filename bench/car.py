@@ -33,6 +33,8 @@ class NumpyTireForces:
         self.bodies = np.array(forces.body_ids)
         self.didx = np.array(forces.dof_adr)[:, None] + np.arange(6)
         self.c = forces.coeffs[0]
+        self.uidx = np.array(forces.ctrl_adr)[:, None] + np.arange(2)
+        self.scale = np.column_stack([np.ones(len(forces.delta_max)), forces.delta_max])
 
     def __call__(self) -> None:
         d = self.f.data
@@ -41,7 +43,7 @@ class NumpyTireForces:
         ex, ey = R[:, :, 0], R[:, :, 1]
         vx = (ex * v[:, :3]).sum(1)
         vy = (ey * v[:, :3]).sum(1)
-        u = np.array(self.f.inputs)
+        u = np.clip(d.ctrl[self.uidx], -1.0, 1.0) * self.scale
         fx, fy, mz = _body_forces_np(self.c, vx, vy, v[:, 5], u[:, 0], u[:, 1])
         out = np.zeros_like(v)
         out[:, :3] = fx[:, None] * ex + fy[:, None] * ey

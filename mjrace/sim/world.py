@@ -7,11 +7,17 @@ needs (ids, addresses, coefficient tuples, array views) is cached at build time.
 Conventions: actions are ``[throttle d, steering]`` in [-1, 1] per car (steering times
 ``delta_max``, positive to the left); :meth:`World.car_states` gives ``(x, y, yaw, vx, vy,
 omega)`` per car with position and yaw in the world frame and velocities in the body frame.
+
+The actions are the controls of the cars' actuators: :meth:`World.step` writes them into
+``data.ctrl`` (car ``i`` at ``ctrl_adr[i]`` and ``ctrl_adr[i] + 1``), where the tire callback
+reads them every physics step. Writing ``data.ctrl`` and calling ``mujoco.mj_step`` on
+``world.model``/``world.data`` yourself drives the cars just the same (docs/vehicle.md).
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -48,7 +54,8 @@ class WorldOptions:
     )  # fmt: skip
     """mjtDisableBit names to set: nothing in the model uses these features. AUTORESET is
     disabled so that a diverging simulation shows up (``World.diverged``) instead of being
-    silently reset by MuJoCo."""
+    silently reset by MuJoCo. ``mjDSBL_ACTUATION`` is refused: MuJoCo then skips the control
+    callback, the cars' only horizontal force."""
     solver_iterations: int = 50
     """Constraint solver iterations (contacts only; Newton converges in a few)."""
     ground_size: float = 2000.0
@@ -120,11 +127,11 @@ class World:
         self.model = compile_spec(spec)
         self.data = mujoco.MjData(self.model)
         self._cache_ids()
-        self._forces = cb.TireForces(
-            self.data, self.car_body_ids.tolist(), self._dadr.tolist(), [model_coeffs(p, self._t_s) for p in self.cars]
-        )
-        self._cb_key = cb.register(self._forces)
+        self._forces = self._tire_forces(self.data)
+        self._cb_key = cb.register(self._forces, self.model)
         self._finalizer = cb.finalizer(self, self._cb_key, self._forces)
+        #: other MjData given this world's tire forces (:meth:`attach`), by ``id()``
+        self._attached: dict[int, tuple[cb.TireForces, weakref.finalize]] = {}
         self.last_actions = np.zeros((self.n_cars, 2))
         self.diverged = False
         self.diverge_reason = ""
@@ -162,6 +169,11 @@ class World:
         spec.option.iterations = self.options.solver_iterations
         flags = 0
         for name in self.options.disable:
+            if name == "mjDSBL_ACTUATION":
+                raise ConfigError(
+                    "MuJoCo flag mjDSBL_ACTUATION cannot be disabled in a World: it also skips the "
+                    "control callback, so the cars would get no tire forces"
+                )
             try:
                 flags |= int(getattr(mujoco.mjtDisableBit, name))
             except AttributeError:
@@ -231,16 +243,30 @@ class World:
             self.ray_wall_geom_ids = np.zeros(0, dtype=int)
         self._qidx = self._qadr[:, None] + np.arange(7)
         self._didx = self._dadr[:, None] + np.arange(6)
+        # the cars' actuators: throttle then steering, car after car, one block of ctrl
+        acts = [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in (n.throttle, n.steer)]
+                for n in names]  # fmt: skip
+        self.ctrl_adr = np.array([t for t, _ in acts], dtype=int)
+        lo = int(self.ctrl_adr[0])
+        if [a for pair in acts for a in pair] != list(range(lo, lo + 2 * self.n_cars)):
+            raise RuntimeError(f"car actuators are not one block of ctrl in car order: {acts}")
+        self._ctrl = self.data.ctrl[lo : lo + 2 * self.n_cars].reshape(self.n_cars, 2)
         self._delta_max = np.array([p.delta_max for p in self.cars])
         self._wheel_r = np.array([p.wheel_radius for p in self.cars])
         self._cg = np.array([p.cg_height for p in self.cars])
-        self._delta_max_list = self._delta_max.tolist()
         self._qadr_list = self._qadr.tolist()
         self._dadr_list = self._dadr.tolist()
         self._wheel_r_list = self._wheel_r.tolist()
         self._wheel_ids_flat = self.wheel_geom_ids.ravel()
         self._wheel_buf = np.zeros((self._wheel_ids_flat.size, 4))
         self._wheel_angle_list = [0.0] * self.n_cars
+
+    def _tire_forces(self, data: mujoco.MjData) -> cb.TireForces:
+        return cb.TireForces(
+            data, self.car_body_ids.tolist(), self._dadr.tolist(),
+            [model_coeffs(p, self._t_s) for p in self.cars], self.ctrl_adr.tolist(),
+            self._delta_max.tolist(),
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ state
     @property
@@ -251,7 +277,9 @@ class World:
     def set_tire_scale(self, t_s: float) -> None:
         """Change the tire curriculum scale now (no recompile)."""
         self._t_s = check_tire_scale(t_s)
-        self._forces.coeffs = [model_coeffs(p, self._t_s) for p in self.cars]
+        coeffs = [model_coeffs(p, self._t_s) for p in self.cars]
+        for forces in [self._forces] + [f for f, _ in self._attached.values()]:
+            forces.coeffs = list(coeffs)
 
     @property
     def time(self) -> float:
@@ -305,9 +333,7 @@ class World:
             d.qpos[a : a + 3] = (x, y, self._ground_z(x, y) + self._cg[i])
             d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
             d.qvel[b : b + 3] = (vx * math.cos(yaw), vx * math.sin(yaw), 0.0)
-        for u in self._forces.inputs:
-            u[0] = u[1] = 0.0
-        self.last_actions[:] = 0.0
+        self.last_actions[:] = 0.0  # mj_resetData zeroed ctrl, the cars' inputs
         self._wheel_angle_list = [0.0] * self.n_cars
         self.diverged = False
         self.diverge_reason = ""
@@ -372,9 +398,7 @@ class World:
                 raise ValueError(f"actions must be finite, got {a.tolist()}")
             a = np.clip(a, -1.0, 1.0)
         self.last_actions[:] = a
-        for u, (dd, ss), dmax in zip(self._forces.inputs, a.tolist(), self._delta_max_list):
-            u[0] = dd
-            u[1] = ss * dmax
+        self._ctrl[:] = a  # the cars' actuators; the tire callback reads them every substep
         if self.diverged:
             return
         d = self.data
@@ -421,10 +445,11 @@ class World:
             return
         c = WHEEL_BASE_QUAT[0]  # base quaternion (c, c, 0, 0): cylinder axis along body y
         out: list[float] = []
+        inputs = self._forces.inputs
         for i, th in enumerate(self._wheel_angle_list):
             cw, sw = math.cos(th / 2.0), math.sin(th / 2.0)
             rw, rx, ry, rz = cw * c, cw * c, sw * c, -sw * c  # spin(th about y) * base
-            half = self._forces.inputs[i][1] / 2.0
+            half = inputs[i][1] / 2.0
             cd, sd = math.cos(half), math.sin(half)
             front = (cd * rw - sd * rz, cd * rx - sd * ry, cd * ry + sd * rx, cd * rz + sd * rw)
             out += front + front + (rw, rx, ry, rz, rw, rx, ry, rz)
@@ -432,11 +457,41 @@ class World:
         buf.ravel()[:] = out
         self.model.geom_quat[self._wheel_ids_flat] = buf
 
+    # ------------------------------------------------------------------ other MjData
+    def attach(self, data: mujoco.MjData) -> None:
+        """Apply this world's tire forces to ``data`` too: another ``MjData`` of :attr:`model`
+        (for example one per thread of a parallel ``mujoco.rollout``), whose cars then read
+        their inputs from ``data.ctrl``, until :meth:`detach` or :meth:`close` (the world keeps
+        ``data`` alive until then). :meth:`set_tire_scale` applies to it; everything else of the
+        World (:meth:`step`, :meth:`car_states`, ...) works on :attr:`data` only."""
+        if self.closed:
+            raise ConfigError("attach: the world is closed")
+        if not isinstance(data, mujoco.MjData) or data.model is not self.model:
+            raise ConfigError(
+                "attach needs an MjData of this world's model: mujoco.MjData(world.model)"
+            )
+        if data is self.data or id(data) in self._attached:
+            return
+        forces = self._tire_forces(data)
+        key = cb.register(forces, self.model)
+        self._attached[key] = (forces, cb.finalizer(self, key, forces))
+
+    def detach(self, data: mujoco.MjData) -> None:
+        """Stop applying tire forces to an :meth:`attach` ed ``data`` (no-op otherwise)."""
+        entry = self._attached.get(id(data))
+        if entry is not None and entry[0].data is data:
+            del self._attached[id(data)]
+            entry[1]()
+
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
-        """Unregister the tire forces from the control callback (also done on garbage
-        collection). The world cannot be stepped meaningfully afterwards."""
+        """Unregister the tire forces (of :attr:`data` and of every :meth:`attach` ed data)
+        from the control callback (also done on garbage collection). The world cannot be
+        stepped meaningfully afterwards."""
         self._finalizer()
+        for _, fin in self._attached.values():
+            fin()
+        self._attached.clear()
 
     @property
     def closed(self) -> bool:

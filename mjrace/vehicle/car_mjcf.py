@@ -7,6 +7,13 @@ centres carry it vertically, so MuJoCo's contacts add no horizontal force and no
 tire model of eq. 2 is the only horizontal force. A hidden box (group ``GROUP_CAR_RAY``) collides
 with walls and other cars and is what lidar rays see; visual geoms (body, cabin, wheels) never
 collide. Sites mark the axles and the lidar origins (one site per ray, its z axis along the ray).
+
+The driver's inputs are two MuJoCo actuators per car, ``car{index}_throttle`` (``d``) and
+``car{index}_steer`` (steering normalised by ``delta_max``), both with ``ctrlrange``
+:data:`CTRL_RANGE` and *no force of their own* (gain, bias and gear 0, no activation state): they
+only carry ``data.ctrl``, which the tire callback (:mod:`mjrace.vehicle.callback`) reads every
+physics step. So ``data.ctrl`` drives the car from any MuJoCo tool (viewer sliders, ``mj_step``
+loops) while eq. 2 stays the only horizontal force.
 """
 
 from __future__ import annotations
@@ -81,6 +88,12 @@ class CarLook:
     """solref of the support-sphere contacts (time constant s, damping ratio)."""
 
 
+#: ``ctrlrange`` of both car actuators: the action convention (throttle, normalised steering).
+CTRL_RANGE = (-1.0, 1.0)
+
+#: Actuators of one car in ``data.ctrl`` order (consecutive entries, throttle first).
+ACTUATORS = ("throttle", "steer")
+
 #: Wheel order in every per-wheel array: front-left, front-right, rear-left, rear-right.
 WHEELS = ("fl", "fr", "rl", "rr")
 
@@ -98,6 +111,10 @@ class CarNames:
     front_axle: str = ""
     rear_axle: str = ""
     cameras: list[str] = field(default_factory=list)
+    throttle: str = ""
+    """Throttle actuator (``ctrl`` = ``d``)."""
+    steer: str = ""
+    """Steering actuator (``ctrl`` = steering / ``delta_max``, positive left)."""
 
 
 def _quat_z_to(direction_angle: float, pitch: float = 0.0) -> np.ndarray:
@@ -151,6 +168,17 @@ def chassis_box(p: CarParams, look: CarLook) -> tuple[np.ndarray, np.ndarray]:
     return centre, half
 
 
+def _add_input(spec: mujoco.MjSpec, name: str, joint: str) -> None:
+    """A forceless actuator ``name`` on ``joint``: it carries a ``ctrl`` in :data:`CTRL_RANGE`
+    (clamped by MuJoCo for its own use) and adds exactly zero to ``qfrc_actuator``."""
+    spec.add_actuator(
+        name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[0.0] * 6,
+        dyntype=mujoco.mjtDyn.mjDYN_NONE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+        gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE, biasprm=[0.0] * 10,
+        ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=list(CTRL_RANGE),
+    )  # fmt: skip
+
+
 def add_car(
     spec: mujoco.MjSpec,
     params: CarParams,
@@ -160,7 +188,8 @@ def add_car(
     lidar: LidarLayout | None = None,
     look: CarLook | None = None,
 ) -> CarNames:
-    """Add car ``index`` (elements named ``car{index}_*``) to ``spec`` at ``(x, y, yaw)``."""
+    """Add car ``index`` (elements named ``car{index}_*``) to ``spec`` at ``(x, y, yaw)``, with
+    its two input actuators (:data:`ACTUATORS`, consecutive in ``data.ctrl``)."""
     lidar = lidar or LidarLayout()
     look = look or CarLook()
     p = params
@@ -241,4 +270,7 @@ def add_car(
     onboard.pos = [centre[0] + half[0] * 0.2, 0.0, centre[2] + half[2] * 1.2]
     onboard.quat = _camera_quat(look.onboard_pitch)
     names.cameras = [f"{pre}_chase", f"{pre}_onboard"]
+    names.throttle, names.steer = (f"{pre}_{a}" for a in ACTUATORS)
+    _add_input(spec, names.throttle, names.joint)
+    _add_input(spec, names.steer, names.joint)
     return names
