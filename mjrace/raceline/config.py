@@ -25,6 +25,11 @@ class RacelineConfig:
         max_iterations: re-linearisations of the curvature (QP solves) at most.
         curvature_tol: convergence: the largest gap between the linearised and the true
             curvature of the new line, relative to the line's largest curvature.
+        objective_rtol: convergence needs, besides the small curvature gap, the objective to
+            change by less than this fraction between iterations: the gap alone is small while
+            the trust region still limits the steps (the line sliding across a straight by a
+            metre per solve); stopping there left a minimum-curvature line up to 6 % slower on
+            generated tracks.
         offset_tol_m: convergence: the largest change of the offsets between iterations (m).
         fail_curvature_tol: if after ``max_iterations`` the curvature gap is still above this
             (relative) value the solve is declared not converged and an error is raised.
@@ -33,6 +38,12 @@ class RacelineConfig:
             linearisation holds.
         arc_length_weighting: weight each sample's squared curvature by the line length it
             stands for (integral of kappa^2 ds rather than a plain sum over samples).
+        exact_weight_jacobian: with ``arc_length_weighting``, take the residual of the
+            Gauss-Newton step as the weighted curvature ``kappa_i sqrt(|p'_i| / h)`` and
+            linearise it whole (weight included). ``False``: freeze the weights at each iterate
+            (the line before issue #13), whose fixed point is not a minimum of the integral of
+            kappa^2: on the 8 real tracks that minimum-curvature line had a 0.1-18 % larger
+            integral (Sepang 8.8 %).
         regularisation: weight of ``sum(alpha^2)`` relative to the (normalised) curvature term;
             makes straights (where every straight line has zero curvature) well posed.
         osqp_eps_abs: OSQP absolute tolerance.
@@ -44,10 +55,21 @@ class RacelineConfig:
         polish_max_iter: projected Newton steps at most in that refinement.
         min_time: run the minimum-time refinement (see :mod:`mjrace.raceline.mintime`).
         min_time_weights: weights of the path-length term tried by the refinement, relative to
-            the curvature term (both normalised); the best lap time wins.
+            the curvature term (both normalised); the best lap time wins. Tried in increasing
+            order, stopping after two in a row that are not better; the small ones matter on
+            short tracks (best 1e-5 to 3e-5 on generated tracks, up to 5 % faster than the
+            minimum-curvature line).
         min_time_refine_steps: golden-section steps on ``log(weight)`` around the best grid value.
         output_step_m: spacing of the output arrays (``s, xy, psi, kappa, vx, ax``); ``None``:
             the QP step.
+        clearance_check_step_m: spacing of the dense check of the final line against the
+            boundaries (along the line, and of the boundary polylines), m; see
+            :mod:`mjrace.raceline.clearance`.
+        clearance_tolerance_m: the line may come this much closer than ``width / 2`` to a
+            boundary before a corrective solve is run (m).
+        clearance_max_rounds: corrective solves at most; a line still too close after them
+            is an error (0: no corrective solve, the bounds hold at the samples only and the
+            line's clearance is only reported).
         v_min_mps: smallest speed kept in the speed profile (guards the lap time at standstill).
     """
 
@@ -60,10 +82,12 @@ class RacelineConfig:
     boundary_tolerance_m: float = 0.0
     max_iterations: int = 20
     curvature_tol: float = 0.01
+    objective_rtol: float = 1e-4
     offset_tol_m: float = 1e-3
     fail_curvature_tol: float = 0.2
     trust_region_m: float | None = None
     arc_length_weighting: bool = True
+    exact_weight_jacobian: bool = True
     regularisation: float = 1e-9
     osqp_eps_abs: float = 1e-3
     osqp_eps_rel: float = 1e-3
@@ -72,8 +96,11 @@ class RacelineConfig:
     polish_max_iter: int = 25
     min_time: bool = True
     min_time_weights: tuple[float, ...] = field(
-        default=(1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
+        default=(3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
     )
     min_time_refine_steps: int = 3
     output_step_m: float | None = None
+    clearance_check_step_m: float = 0.1
+    clearance_tolerance_m: float = 0.002
+    clearance_max_rounds: int = 6
     v_min_mps: float = 0.1

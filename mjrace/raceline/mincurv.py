@@ -6,7 +6,9 @@ lateral offsets ``alpha`` (``> 0`` left), bounded by the corridor
 
     -w_right(s_i) + w/2 <= alpha_i <= w_left(s_i) - w/2
 
-where ``w`` is the width kept clear (car width plus margin). With the periodic central
+where ``w`` is the width kept clear (car width plus margin). These bounds hold at the samples
+only; the line between them is checked afterwards and the bounds tightened where it comes
+closer than ``w/2`` to a boundary (:mod:`mjrace.raceline.clearance`). With the periodic central
 differences ``p'_i = (p_{i+1} - p_{i-1}) / 2`` and ``p''_i = p_{i+1} - 2 p_i + p_{i-1}`` (the
 parameter is the sample index, so no arc-length assumption is made) the curvature of the line is
 
@@ -22,10 +24,14 @@ with the exact, tri-diagonal (periodic) Jacobian ``J_k``, and solve
 
 then re-linearise at the new line until the gap between the linearised and the true curvature
 of the new line (the *curvature error*) is small. ``c_k`` and ``c_l`` normalise the two terms.
-``W = diag(|p'_i| / h)`` (frozen at each iterate) weights each sample by the length of line it
-stands for, so the objective approximates the integral of ``kappa^2`` along the racing line
-rather than a sum over samples (which would favour the outside of hairpins, where the samples
-along the normals spread out).
+``W = diag(|p'_i| / h)`` weights each sample by the length of line it stands for, so the
+objective approximates the integral of ``kappa^2`` along the racing line rather than a sum over
+samples (which would favour the outside of hairpins, where the samples along the normals spread
+out). The weight depends on ``alpha`` too, so the residual linearised is the weighted curvature
+``kappa_i |p'_i|^(1/2) / h^(1/2)`` as a whole; freezing ``W`` at each iterate instead converges to
+a line that is not a minimum of the weighted sum (up to 18 % above it on the real tracks).
+The iteration stops when the linearisation gap is small *and* the objective has settled, or the
+offsets no longer move.
 ``eps = 0`` is the minimum-curvature line; ``eps > 0`` adds the (exactly quadratic) sum of
 squared segment lengths, the shortest-path term of Braghin et al. 2008, used by the minimum-time
 refinement. All matrices are sparse and banded; OSQP (through qpsolvers) solves each QP in
@@ -135,8 +141,14 @@ def discrete_curvature(p: np.ndarray) -> np.ndarray:
     return num / np.maximum(np.sum(d1 * d1, axis=1), 1e-300) ** 1.5
 
 
-def curvature_jacobian(p: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix]:
+def curvature_jacobian(
+    p: np.ndarray, normal: np.ndarray, weight_power: float = 0.0
+) -> tuple[np.ndarray, sp.csc_matrix]:
     """Curvature of the closed polyline ``p`` and its Jacobian w.r.t. offsets along ``normal``.
+
+    With ``weight_power = m > 0`` the residual is the weighted curvature
+    ``kappa_i |p'_i|^m`` instead (its Jacobian includes the derivative of the weight), so that
+    ``sum r_i^2`` with ``m = 1/2`` is ``sum kappa_i^2 |p'_i|``, the arc-length integral.
 
     Row ``i`` depends on ``alpha_{i-1}, alpha_i, alpha_{i+1}`` only (periodic tri-diagonal).
     """
@@ -158,7 +170,13 @@ def curvature_jacobian(p: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, s
         dq = 2.0 * (xp * dxp + yp * dyp)
         rows.append(i)
         cols.append(j)
-        vals.append(dnum / den - 1.5 * kappa * dq / q)
+        dk = dnum / den - 1.5 * kappa * dq / q
+        if weight_power:
+            # r = kappa q^(m/2): dr = q^(m/2) (dkappa + kappa (m/2) dq / q)
+            dk = q ** (0.5 * weight_power) * (dk + 0.5 * weight_power * kappa * dq / q)
+        vals.append(dk)
+    if weight_power:
+        kappa = kappa * q ** (0.5 * weight_power)
     jac = sp.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
     )
@@ -253,6 +271,48 @@ class MinCurvatureSolver:
         _, jac0 = curvature_jacobian(corridor.ref, corridor.normal)
         self._c_k = float(np.mean(jac0.multiply(jac0).sum(axis=0)))
 
+    def _residual(self, p: np.ndarray) -> np.ndarray:
+        """The residual that :meth:`_model` linearises, at the polyline ``p``."""
+        if self.cfg.arc_length_weighting and self.cfg.exact_weight_jacobian:
+            return self._weighted_curvature(p)
+        return discrete_curvature(p)
+
+    def _weighted_curvature(self, p: np.ndarray) -> np.ndarray:
+        """``kappa_i sqrt(|p'_i| / h)`` (plain ``kappa`` without arc-length weighting): the sum
+        of its squares is the curvature term of the objective."""
+        kappa = discrete_curvature(p)
+        if not self.cfg.arc_length_weighting:
+            return kappa
+        d1 = 0.5 * (np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0))
+        return kappa * np.sqrt(np.linalg.norm(d1, axis=1) / self.corr.step)
+
+    def _objective(self, alpha: np.ndarray, length_weight: float) -> float:
+        """The QP's objective at ``alpha``, with the true curvature (not the linearised)."""
+        r = self._weighted_curvature(self.corr.points(alpha))
+        f = float(r @ r) / self._c_k + self.cfg.regularisation * float(alpha @ alpha)
+        if length_weight > 0:
+            seg = self._lmat @ alpha + self._l0
+            f += length_weight / self._c_l * float(seg @ seg)
+        return f
+
+    def _model(self, p: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix, sp.csc_matrix]:
+        """Residual ``r``, its Jacobian ``J`` and the left factor ``J_w`` of the Hessian
+        ``J_w^T J`` at the polyline ``p``."""
+        corr, cfg = self.corr, self.cfg
+        if cfg.arc_length_weighting and cfg.exact_weight_jacobian:
+            r, jac = curvature_jacobian(p, corr.normal, 0.5)
+            f = 1.0 / np.sqrt(corr.step)
+            return r * f, jac * f, jac * f
+        kappa, jac = curvature_jacobian(p, corr.normal)
+        if cfg.arc_length_weighting:
+            # sum kappa_i^2 ds_i / h approximates the integral of kappa^2 over the line's
+            # own arc length; unweighted, points bunching on the inside of a hairpin would
+            # count more and push the line to the outside.
+            d1 = 0.5 * (np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0))
+            wts = np.linalg.norm(d1, axis=1) / corr.step
+            return kappa, jac, sp.diags(wts) @ jac
+        return kappa, jac, jac
+
     def solve(self, length_weight: float = 0.0, alpha0: np.ndarray | None = None) -> SolveResult:
         """Iterate QPs from ``alpha0`` (default: the centerline) until convergence.
 
@@ -266,20 +326,12 @@ class MinCurvatureSolver:
         reg = cfg.regularisation * sp.identity(self.n, format="csc")
         err = np.inf
         err_vec = np.zeros(self.n)
+        f_old = self._objective(alpha, length_weight)
         it = 0
         for it in range(1, cfg.max_iterations + 1):
             p = corr.points(alpha)
-            kappa, jac = curvature_jacobian(p, corr.normal)
+            kappa, jac, jw = self._model(p)
             c = kappa - jac @ alpha
-            if cfg.arc_length_weighting:
-                # sum kappa_i^2 ds_i / h approximates the integral of kappa^2 over the line's
-                # own arc length; unweighted, points bunching on the inside of a hairpin would
-                # count more and push the line to the outside.
-                d1 = 0.5 * (np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0))
-                wts = np.linalg.norm(d1, axis=1) / corr.step
-                jw = sp.diags(wts) @ jac
-            else:
-                jw = jac
             pmat = (jw.T @ jac) / self._c_k + reg
             qvec = (jw.T @ c) / self._c_k
             if length_weight > 0:
@@ -310,13 +362,16 @@ class MinCurvatureSolver:
             if cfg.active_set_polish:
                 x = polish_box_qp(pmat, qvec, lb, ub, x, cfg.polish_max_iter)
             x = np.clip(x, corr.lb, corr.ub)
-            k_true = discrete_curvature(corr.points(x))
+            k_true = self._residual(corr.points(x))
             err_vec = np.abs(k_true - (c + jac @ x))
             k_scale = max(float(np.max(np.abs(k_true))), 1e-12)
             err = float(np.max(err_vec))
             step = float(np.max(np.abs(x - alpha)))
             alpha = x
-            if err <= cfg.curvature_tol * k_scale or step <= cfg.offset_tol_m:
+            f_new = self._objective(x, length_weight)
+            settled = abs(f_old - f_new) <= cfg.objective_rtol * max(abs(f_new), 1e-300)
+            f_old = f_new
+            if (err <= cfg.curvature_tol * k_scale and settled) or step <= cfg.offset_tol_m:
                 break
         else:
             k_scale = max(float(np.max(np.abs(discrete_curvature(corr.points(alpha))))), 1e-12)

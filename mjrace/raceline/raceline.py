@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mjrace.errors import RacelineError
+from mjrace.raceline.clearance import keep_clear
 from mjrace.raceline.config import RacelineConfig
 from mjrace.raceline.ggv import GGV
 from mjrace.raceline.mincurv import MinCurvatureSolver, build_corridor
@@ -103,6 +104,9 @@ class Raceline:
         iterations: QP solves of the minimum-curvature line.
         curvature_error: last linearisation gap of the curvature (1/m).
         min_time: details of the minimum-time refinement (empty when off).
+        clearance: the dense check against the boundaries (see :mod:`mjrace.raceline.clearance`):
+            ``rounds`` (corrective solves) and ``min_clearance_m`` (smallest distance of the
+            line's centre to a boundary); empty for a line read from a file.
         ggv: the g-g-v the speed profile used.
     """
 
@@ -123,6 +127,7 @@ class Raceline:
     curvature_error: float = 0.0
     min_time: dict[str, Any] = field(default_factory=dict)
     ggv: GGV | None = None
+    clearance: dict[str, Any] = field(default_factory=dict)
 
     @property
     def length(self) -> float:
@@ -156,6 +161,7 @@ class Raceline:
             "iterations": int(self.iterations),
             "curvature_error": float(self.curvature_error),
             "min_time": self.min_time,
+            "clearance": self.clearance,
         }
 
     # -------------------------------------------------------------- I/O (see mjrace.raceline.io)
@@ -242,14 +248,25 @@ def compute_raceline(
     solver = MinCurvatureSolver(corridor, cfg)
     base = solver.solve()
     out_step = cfg.output_step_m or corridor.step
-    line = raceline_from_offsets(
-        track, corridor.s, base.alpha, ggv, out_step, float(width), cfg.v_min_mps
-    )
+
+    def build(alpha: np.ndarray) -> Raceline:
+        return raceline_from_offsets(
+            track, corridor.s, alpha, ggv, out_step, float(width), cfg.v_min_mps
+        )
+
+    line = build(base.alpha)
     info: dict[str, Any] = {}
     if cfg.min_time:
         from mjrace.raceline.mintime import refine_min_time
 
         line, info = refine_min_time(track, corridor, solver, base, line, ggv, out_step, cfg)
+    # The bounds hold at the QP's samples; keep_clear checks the line between them and solves
+    # again on a tightened corridor where it comes closer than width/2 (mjrace.raceline.clearance).
+    weight = float(info["best_weight"]) if info.get("accepted") else 0.0
+    line, clear = keep_clear(
+        track, corridor, lambda a: solver.solve(weight, a).alpha, line, build, cfg
+    )
+    line.clearance = clear
     line.solve_time_s = time.perf_counter() - t0
     line.iterations = base.iterations
     line.curvature_error = base.curvature_error
