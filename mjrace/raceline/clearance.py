@@ -86,9 +86,10 @@ def _distance_to_polyline(
 ) -> np.ndarray:
     """Distance of each point to the closed polyline ``poly``.
 
-    Exact (to the nearest segment) for the points with a vertex closer than ``near`` plus the
-    longest segment: their nearest point lies on a segment next to one of their
-    :data:`NEAREST_VERTICES` nearest vertices. The other points are farther than ``near`` from
+    To the nearest segment for the points with a vertex closer than ``near`` plus the longest
+    segment: their nearest point lies on a segment next to one of their
+    :data:`NEAREST_VERTICES` nearest vertices (unless the polyline folds back on itself within
+    that distance). The other points are farther than ``near`` from
     the polyline and get ``fallback`` (an upper bound: the gap along the centerline normal).
     """
     m = len(poly)
