@@ -107,6 +107,9 @@ class Raceline:
         curvature_error: last linearisation gap of the curvature (1/m).
         min_time: details of the minimum-time refinement (empty when off).
         ggv: the g-g-v the speed profile used.
+        clearance: the dense check against the boundaries (see :mod:`mjrace.raceline.clearance`):
+            ``rounds`` (corrective solves) and ``min_clearance_m`` (smallest distance of the
+            line's centre to a boundary); empty for a line read from a file.
     """
 
     path: Track
@@ -126,6 +129,7 @@ class Raceline:
     curvature_error: float = 0.0
     min_time: dict[str, Any] = field(default_factory=dict)
     ggv: GGV | None = None
+    clearance: dict[str, Any] = field(default_factory=dict)
 
     @property
     def length(self) -> float:
@@ -159,6 +163,7 @@ class Raceline:
             "iterations": int(self.iterations),
             "curvature_error": float(self.curvature_error),
             "min_time": self.min_time,
+            "clearance": self.clearance,
         }
 
     # -------------------------------------------------------------- I/O (format: mjrace.raceline.io)

@@ -8,7 +8,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mjrace.errors import RacelineError
+from mjrace.raceline.clearance import keep_clear
 from mjrace.raceline.config import RacelineConfig
 from mjrace.raceline.ggv import GGV
 from mjrace.raceline.line import LineEvaluation, Raceline, evaluate_line, raceline_from_offsets
@@ -64,12 +67,23 @@ def compute_raceline(
     solver = MinCurvatureSolver(corridor, cfg)
     base = solver.solve()
     out_step = cfg.output_step_m or corridor.step
-    line = raceline_from_offsets(
-        track, corridor.s, base.alpha, ggv, out_step, float(width), cfg.v_min_mps
-    )
+
+    def build(alpha: np.ndarray) -> Raceline:
+        return raceline_from_offsets(
+            track, corridor.s, alpha, ggv, out_step, float(width), cfg.v_min_mps
+        )
+
+    line = build(base.alpha)
     info: dict[str, Any] = {}
     if cfg.min_time:
         line, info = refine_min_time(track, corridor, solver, base, line, ggv, out_step, cfg)
+    # The bounds hold at the QP's samples; keep_clear checks the line between them and solves
+    # again on a tightened corridor where it comes closer than width/2 (mjrace.raceline.clearance).
+    weight = float(info["best_weight"]) if info.get("accepted") else 0.0
+    line, clear = keep_clear(
+        track, corridor, lambda a: solver.solve(weight, a).alpha, line, build, cfg
+    )
+    line.clearance = clear
     line.solve_time_s = time.perf_counter() - t0
     line.iterations = base.iterations
     line.curvature_error = base.curvature_error
