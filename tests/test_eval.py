@@ -376,3 +376,17 @@ def test_evaluate_policies_script_balances_start_sides(load_script):
     assert right["start_side"] == "right" and right["seed"] == 1 and right["winner"] in ("pure-pursuit", "lqr")
     alone = mod._one("alone", "pure-pursuit", "lqr", "oval", 0, 1)
     assert alone["laps"] == 1 and alone["ratio"] > 0.5 and alone["end_reason"] == "race_finished"
+
+
+def test_default_race_is_the_papers_and_clean(tmp_path, capsys):
+    """`mjrace race` with no arguments races ours against mcts-lqr over 3 laps on test-0, and
+    neither car touches a wall (issue: the default race finishes with 0 wall contacts)."""
+    out = tmp_path / "race.json"
+    assert main(["race", "--json", str(out), "--no-progress"]) == 0
+    result = json.loads(out.read_text())
+    assert [c["agent"] for c in result["cars"]] == ["ours", "mcts-lqr"]
+    assert result["laps"] == 3 and result["track"] == "test-0"
+    for car in result["cars"]:
+        assert car["laps_completed"] == 3, car
+        assert car["wall_collisions"] == 0, car
+    assert "ours" in capsys.readouterr().out

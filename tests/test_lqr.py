@@ -158,3 +158,31 @@ def test_rear_slip_guard_brakes_only_near_the_rear_peak():
     assert RearSlipGuard(car, guard=0.0, brake=0.5, min_speed=5.0).cap(0.9, vx, vy_for(1.0), 0.0) == 0.9
     with pytest.raises(ConfigError):
         RearSlipGuard(car, guard=1.0, brake=0.5, min_speed=5.0)
+
+
+def test_stale_projection_hint_is_not_used_after_a_switch_of_reference():
+    """A tracker that followed the racing line for a while and then takes up a plan path (the
+    centerline projection) must project afresh: a hint from many steps ago walked only 15 m per
+    call and gave garbage errors (47 m off) for four control steps."""
+    from mjrace.control.offset_path import OffsetPath
+    from mjrace.control.reference import ReferencePath
+    from mjrace.raceline import compute_raceline
+    from mjrace.tracks.registry import get_track
+
+    track = get_track("test-0")
+    car = load_car("h2h")
+    line = compute_raceline(track, car=car)
+    path = OffsetPath.from_raceline(track, car, line)
+    ref = ReferencePath(track, car, line)
+    far = track.to_cartesian(np.array(5.0), np.array(0.0))
+    ref.errors(np.array([*far, float(track.heading(np.array(5.0))), 10.0, 0.0, 0.0]), path=path)
+    for s in np.arange(10.0, 120.0, 5.0):  # on the racing line: only the path hint moves
+        xy = line.path.xy(np.array(s))
+        ref.errors(np.array([*xy, float(line.path.heading(np.array(s))), 10.0, 0.0, 0.0]))
+    s_now = 120.0
+    xy = track.to_cartesian(np.array(s_now), np.array(0.5))
+    state = np.array([*xy, float(track.heading(np.array(s_now))), 10.0, 0.0, 0.0])
+    got = ref.errors(state, path=path)
+    fresh = ReferencePath(track, car, line).errors(state, path=path)
+    assert got.s == pytest.approx(fresh.s, abs=1e-6) and got.s == pytest.approx(s_now, abs=0.05)
+    assert got.e1 == pytest.approx(fresh.e1, abs=1e-9)

@@ -49,6 +49,14 @@ class HierarchicalConfig:
             line, and the car follows the racing line itself.
         merge_slope: steepest lateral slope (metres sideways per metre along the track) of the
             path back onto the racing line, from the start grid or after a manoeuvre.
+        lane_change_accel_fraction: a plan's path moves sideways (relative to the racing line)
+            with at most this fraction of the car's grip ``(D_f + D_r) / m`` as lateral
+            acceleration at the car's speed: a smoothstep of ``d`` metres over ``l`` metres
+            bends by up to ``6 d / l^2``, so at speed ``v`` one checkpoint interval allows
+            ``d <= a l^2 / (6 v^2)`` and the lane is reached over more checkpoints. The path also
+            starts where the car is (its deviation there, no bend), not at the plan's root
+            checkpoint behind it: a lane change of 1.4 m over 10 m at 20 m/s asked 0.04 1/m of
+            the h2h car at once, with full braking, and spun it.
     """
 
     objective: str = "raceline"
@@ -59,6 +67,7 @@ class HierarchicalConfig:
     follow_raceline_in_optimal_lane: bool = True
     rival_range_m: float = 25.0
     merge_slope: float = 0.25
+    lane_change_accel_fraction: float = 0.25
 
 
 class HierarchicalAgent:
@@ -104,6 +113,7 @@ class HierarchicalAgent:
         self._plan_id: tuple[int, bool] | None = None
         self._merged = False
         self._ramp_end: float | None = None
+        self._speed = 0.0
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -126,6 +136,7 @@ class HierarchicalAgent:
         e, progress = self._frenet(states, observation.s)
         assert self.planner is not None and self._s is not None  # set by reset and _frenet
         i = observation.index
+        self._speed = float(states[i, 3])
         gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
         near = bool(gaps) and min(gaps) < self.config.rival_range_m
         if not self._merged:
@@ -180,8 +191,14 @@ class HierarchicalAgent:
         L = self.track.length
         self._ramp_end = None
         s_root = float(g.S(plan.root_k))
-        knots_s = [s_root]
-        knots_d = [float(np.interp(s_root % L, self._grid, self._dev, period=L))]
+        s_car = s_root + (float(self._s[self.index]) - s_root) % L
+        if s_car - s_root > 0.5 * L:  # the car is (just) behind the root checkpoint
+            s_car -= L
+        s_car = max(s_car, s_root)
+        knots_s = [s_car]
+        knots_d = [float(np.interp(s_car % L, self._grid, self._dev, period=L))]
+        v2 = max(self._speed, 1.0) ** 2
+        a_dev = self.config.lane_change_accel_fraction * (float(self.car.D_f) + float(self.car.D_r)) / float(self.car.m)
         moved = False
         # With a rival in the plan, keep to lane centres: the racing line may run along the
         # edge of the planned lane, next to the rival's.
@@ -189,14 +206,23 @@ class HierarchicalAgent:
         for st in plan.ego[1:]:
             kk = st.k % g.K
             s_k = float(g.S(st.k))
+            if s_k <= knots_s[-1] + 1e-6:
+                continue  # a planned checkpoint the car has already passed
             if shortcut and st.lane == int(g.optimal_lane[kk]):
                 d = 0.0
             else:
                 d = float(g.lane_offsets[kk, st.lane]) - float(np.interp(s_k % L, self._grid, self._base, period=L))
-                moved = moved or abs(d) > 1e-6
+            # no more sideways motion over this interval than the car can take at its speed
+            span = s_k - knots_s[-1]
+            reach = a_dev * span * span / (6.0 * v2)
+            d = knots_d[-1] + min(max(d - knots_d[-1], -reach), reach)
+            moved = moved or abs(d) > 1e-6
             knots_s.append(s_k)
             knots_d.append(d)
-        knots_s.append(knots_s[-1] + (knots_s[-1] - knots_s[-2] if len(knots_s) > 1 else 10.0))
+        # back to the racing line after the plan, over a length the car can take at its speed
+        back = max(knots_s[-1] - knots_s[-2] if len(knots_s) > 1 else 10.0,
+                   math.sqrt(6.0 * abs(knots_d[-1]) * v2 / a_dev))
+        knots_s.append(knots_s[-1] + back)
         knots_d.append(0.0)
         if not moved and abs(knots_d[0]) < 1e-6:
             self._dev[:] = 0.0

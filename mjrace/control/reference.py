@@ -181,8 +181,14 @@ class ReferencePath:
             self._profile = centerline_speed_profile(track, car, fallback or FallbackSpeedConfig())
             s_p, v_p = (np.asarray(a, dtype=float) for a in self._profile)
             s0 = float(s_p[0])  # a centerline profile may start after s = 0
-        self._s_hint_path: float | None = None
-        self._s_hint_center: float | None = None
+        # Projection hints: the last (s, control step) on the followed path and on the centerline.
+        # A hint older than the previous control step is stale (the tracker switched between the
+        # racing line, a lane and a plan path meanwhile, and the car moved on): Newton steps from
+        # it walk at most hint_window_m per call, and a plan path taken up again 47 m after its
+        # hint gave four steps of garbage errors and full lock at 20 m/s. Stale hints search.
+        self._hint_path: tuple[float, int] | None = None
+        self._hint_center: tuple[float, int] | None = None
+        self._step = 0
         # the speed profile as one periodic table over the followed path, from s0 to s0 + length
         # (built once: the control loop looks it up several times per step)
         self._speed_s0 = s0
@@ -191,8 +197,9 @@ class ReferencePath:
 
     def reset(self) -> None:
         """Forget the projection hints (call at the start of an episode)."""
-        self._s_hint_path = None
-        self._s_hint_center = None
+        self._hint_path = None
+        self._hint_center = None
+        self._step = 0
 
     def _speed_table(self, s_path):
         """Periodic linear interpolation of the profile table at ``s_path`` (scalar or array)."""
@@ -249,25 +256,25 @@ class ReferencePath:
             v_ref = min(v_ref, float(v_target))
         return ReferenceErrors(s, e1, e2, e1_dot, e2_dot, kappa, v_ref)
 
-    @staticmethod
-    def _project(curve, xy: np.ndarray, hint: float | None) -> tuple[float, float]:
-        """``(s, e)`` of ``xy`` on ``curve``: a global search without a hint, else scalar Newton
-        steps from it (:meth:`~mjrace.tracks.Track.project_near`, which falls back to the search)."""
-        if hint is None:
+    def _project(self, curve, xy: np.ndarray, hint: tuple[float, int] | None) -> tuple[float, float]:
+        """``(s, e)`` of ``xy`` on ``curve``: a global search without a fresh hint (set in this
+        control step or the previous one), else scalar Newton steps from it
+        (:meth:`~mjrace.tracks.Track.project_near`, which falls back to the search)."""
+        if hint is None or hint[1] < self._step - 1:
             s, e = curve.to_frenet(xy)
             return float(s), float(e)
-        return curve.project_near(float(xy[0]), float(xy[1]), hint)
+        return curve.project_near(float(xy[0]), float(xy[1]), hint[0])
 
     def project_path(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the followed path, keeping a hint for the next call."""
-        s, e = self._project(self.path, xy, self._s_hint_path)
-        self._s_hint_path = s
+        s, e = self._project(self.path, xy, self._hint_path)
+        self._hint_path = (s, self._step)
         return s, e
 
     def project_center(self, xy: np.ndarray) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the centerline, keeping a hint for the next call."""
-        s, e = self._project(self.track, xy, self._s_hint_center)
-        self._s_hint_center = s
+        s, e = self._project(self.track, xy, self._hint_center)
+        self._hint_center = (s, self._step)
         return s, e
 
     def errors(
@@ -294,6 +301,7 @@ class ReferencePath:
         """
         x, y, yaw, vx, vy, om = (float(v) for v in state[:6])
         xy = np.array([x, y])
+        self._step += 1  # one errors() call per control step: hints of older steps are stale
         if path is not None:
             return self._path_errors(path, xy, yaw, vx, vy, om, v_target, preview_s, preview_samples)
         if lane_offset is None:
