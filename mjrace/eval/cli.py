@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mjrace.errors import MjraceError, UnknownNameError
+from mjrace.eval.backends import add_backend_args
 
 
 def _agents(text: str) -> tuple[str, ...]:
@@ -52,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--car", default="h2h")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--out", required=True, help="output folder (resumes if it holds races)")
-    t.add_argument("--workers", type=int, default=1, help="processes racing side by side (default 1)")
+    add_backend_args(t, "processes racing side by side (local backend; default 1)")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=_tournament)
 
@@ -111,6 +112,7 @@ def _race(args: argparse.Namespace) -> int:
 
 def _tournament(args: argparse.Namespace) -> int:
     from mjrace.envs import assets
+    from mjrace.eval.backends import backend_config, make_backend, report_failures
     from mjrace.eval.tournament import TournamentConfig, format_summary, run_tournament
 
     _check_agents(args.agents)
@@ -121,9 +123,12 @@ def _tournament(args: argparse.Namespace) -> int:
     assets.car(args.car)
     for tr in args.tracks:
         assets.track(tr)
+    bcfg = backend_config(args)
     cfg = TournamentConfig(agents=args.agents, tracks=args.tracks, races_per_pair=args.races,
-                           laps=args.laps, car=args.car, seed=args.seed, workers=args.workers)
-    summary = run_tournament(cfg, args.out, progress=not args.no_progress)
+                           laps=args.laps, car=args.car, seed=args.seed, workers=bcfg.workers or 1)
+    with make_backend(bcfg) as backend:
+        summary = run_tournament(cfg, args.out, progress=not args.no_progress, backend=backend)
     print(format_summary(summary))
     print(f"results: {args.out}/races.jsonl, {args.out}/summary.md")
-    return 0
+    report_failures("race(s)", summary["failed_races"], "run the same command again to race them")
+    return 1 if summary["failed_races"] else 0

@@ -7,6 +7,11 @@ stopped tournament resumes where it left off (races already in the file are skip
 summary (wins, mean lap time, mean lateral distance from the racing line, wall collisions,
 opponent collisions from behind, per agent; and the win matrix) is written atomically to
 ``summary.json`` and ``summary.md``.
+
+The races run on a backend (:mod:`mjrace.eval.backends`): this machine's processes or Ray tasks;
+the races and their records are the same on either, only the order of ``races.jsonl`` follows
+the finishing order. A race whose Ray worker was lost on every attempt is not recorded (a resume
+runs it again) and is listed under ``failed_races`` in the summary.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from mjrace.errors import ConfigError
-from mjrace.eval.parallel import run_jobs
+from mjrace.eval.backends import FileRef, JobFailure, LocalBackend, Resources
 from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
 
 
@@ -39,8 +44,13 @@ class TournamentConfig:
         seed: base seed; race ``k`` of a pair on a track uses ``seed + k``.
         swap_sides: alternate which agent is car 0 between consecutive races of a pair.
         env_overrides: further :class:`~mjrace.envs.config.EnvConfig` overrides of every race.
-        workers: processes racing side by side (:func:`mjrace.eval.parallel.run_jobs`); the
-            races and their results do not depend on it, only the order of ``races.jsonl``.
+        workers: processes racing side by side with the default (local) backend
+            (:func:`mjrace.eval.parallel.run_jobs`); the races and their results do not depend
+            on it, only the order of ``races.jsonl``.
+        cpus_per_race: CPU cores one race keeps busy (what a Ray task of a race declares).
+        policy_files: agents raced from a policy file under a name of their own (agent name ->
+            file), e.g. a sweep's chosen policies as ``ours-seed0``; these names need not be
+            registered. (A policy file's path in ``agents`` is an agent too, named by its path.)
     """
 
     agents: tuple[str, ...] = ("ours", "ours-no-cbf", "thakkar", "mcts-lqr", "e2e")
@@ -52,10 +62,14 @@ class TournamentConfig:
     swap_sides: bool = True
     env_overrides: dict[str, Any] = field(default_factory=dict)
     workers: int = 1
+    cpus_per_race: float = 1.0
+    policy_files: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.workers < 1:
             raise ConfigError(f"tournament workers must be >= 1, got {self.workers}")
+        if not self.cpus_per_race > 0:
+            raise ConfigError(f"tournament cpus_per_race must be > 0, got {self.cpus_per_race}")
 
 
 def schedule(cfg: TournamentConfig) -> list[dict[str, Any]]:
@@ -72,8 +86,32 @@ def schedule(cfg: TournamentConfig) -> list[dict[str, Any]]:
     return races
 
 
-def _race(setup: RaceSetup) -> dict[str, Any]:
-    """One race without a progress bar (a worker process's job)."""
+def use_policy_files(files: dict[str, FileRef]) -> None:
+    """Make each policy-file agent of ``files`` (its driver-side path -> a shipped file) load
+    from the file's copy on this worker, under its driver-side name (so that the race records
+    name it as they would in one process)."""
+    from mjrace.control.agent import register_agent
+    from mjrace.train.policy_agent import PolicyAgent
+
+    for name, ref in files.items():
+        local = ref.local_path()
+        if local != name:
+            register_agent(name, f"policy file {name}")(
+                lambda _local=local, _name=name, **_: PolicyAgent.from_file(_local, name=_name))
+
+
+def policy_file_agents(agents: tuple[str, ...] | list[str]) -> list[str]:
+    """The agents that are policy files, not registered names (what a backend ships)."""
+    from mjrace.control.agent import agent_names, is_policy_file
+
+    names = set(agent_names())
+    return [a for a in agents if a not in names and is_policy_file(a)]
+
+
+def _race(setup: RaceSetup, files: dict[str, FileRef] | None = None) -> dict[str, Any]:
+    """One race without a progress bar (a worker's job)."""
+    if files:
+        use_policy_files(files)
     return run_race(setup, progress=False)
 
 
@@ -113,8 +151,10 @@ def run_tournament(
     out_dir: str | os.PathLike,
     progress: bool = True,
     on_race: Callable[[dict], None] | None = None,
+    backend: Any = None,
 ) -> dict[str, Any]:
-    """Run (or resume) the tournament; returns the summary."""
+    """Run (or resume) the tournament on ``backend`` (default: the local one with
+    ``cfg.workers`` processes); returns the summary."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"tournament output {str(out)!r} is not a folder")
@@ -130,16 +170,27 @@ def run_tournament(
     write_json_atomic(out / "config.json", {
         "agents": list(cfg.agents), "tracks": list(cfg.tracks), "races_per_pair": cfg.races_per_pair,
         "laps": cfg.laps, "car": cfg.car, "seed": cfg.seed,
+        **({"policy_files": dict(cfg.policy_files)} if cfg.policy_files else {}),
     })
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(todo) + len(done), initial=len(done), desc="tournament", unit="race")
+    backend = backend if backend is not None else LocalBackend(cfg.workers)
+    files = {**{a: a for a in policy_file_agents(cfg.agents)}, **cfg.policy_files}
+    shipped = {a: backend.ship(f) for a, f in files.items() if a in cfg.agents} if todo else {}
     setups = [(RaceSetup(track=race["track"], car=cfg.car, agents=tuple(race["agents"]), laps=cfg.laps,
-                         seed=race["seed"], env_overrides=dict(cfg.env_overrides)),) for race in todo]
-    for i, result in run_jobs(_race, setups, cfg.workers):
+                         seed=race["seed"], env_overrides=dict(cfg.env_overrides)),
+               {a: shipped[a] for a in race["agents"] if a in shipped}) for race in todo]
+    failed: list[dict] = []
+    for i, result in backend.run(_race, setups, Resources(cpus=cfg.cpus_per_race)):
         race = todo[i]
+        if isinstance(result, JobFailure):
+            failed.append({"id": race["id"], "error": result.error, "attempts": result.attempts})
+            if bar is not None:
+                bar.update(1)
+            continue
         rec = {"id": race["id"], **result}
         with log.open("a") as f:
             f.write(json.dumps(rec) + "\n")
@@ -155,9 +206,11 @@ def run_tournament(
         bar.close()
     # Races on disk from a wider earlier schedule (more races per pair, other tracks or
     # agents) stay in races.jsonl but are not counted: the summary is of this tournament.
-    ids = {r["id"] for r in planned}
-    summary = summarize([rec for rid, rec in done.items() if rid in ids], cfg.agents)
+    # In schedule order, not finishing order: the means are the same to the last bit whatever
+    # order the races ended in (on any backend, with any number of workers).
+    summary = summarize([done[r["id"]] for r in planned if r["id"] in done], cfg.agents)
     summary["n_races_on_disk_not_scheduled"] = len(done) - summary["n_races"]
+    summary["failed_races"] = failed
     write_json_atomic(out / "summary.json", summary)
     tmp = out / "summary.md.tmp"
     tmp.write_text(format_summary(summary))
@@ -227,4 +280,8 @@ def format_summary(summary: dict[str, Any]) -> str:
               "|---" * (len(agents) + 1) + "|"]
     for a in agents:
         lines.append(f"| {a} | " + " | ".join(str(summary["wins"][a][b]) for b in agents) + " |")
+    failed = summary.get("failed_races") or []
+    if failed:
+        lines += ["", f"Failed races ({len(failed)}; not recorded, run the tournament again to race them):", ""]
+        lines += [f"- {f['id']}: {f['error']} ({f['attempts']} attempts)" for f in failed]
     return "\n".join(lines) + "\n"

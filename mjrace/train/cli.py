@@ -8,6 +8,7 @@ import json
 import yaml
 
 from mjrace.errors import ConfigError
+from mjrace.eval.backends import add_backend_args
 
 
 def _set(text: str) -> tuple[str, object]:
@@ -49,9 +50,92 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--laps", type=int, default=3)
     s.add_argument("--from-frac", type=float, default=0.5, help="first candidate's fraction of the run")
     s.add_argument("--every", type=int, default=2, help="every k-th snapshot, counted back from the end")
-    s.add_argument("--workers", type=int, default=1, help="processes racing candidates side by side")
+    add_backend_args(s, "processes racing candidates side by side (local backend; default 1)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=_select)
+
+    _register_sweep(sub)
+
+
+def _list(text: str) -> tuple[str, ...]:
+    items = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not items:
+        raise argparse.ArgumentTypeError("give at least one comma-separated item")
+    return items
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(t) for t in _list(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must be comma-separated integers, got {text!r}") from None
+
+
+def _register_sweep(sub: argparse._SubParsersAction) -> None:
+    w = sub.add_parser(
+        "sweep",
+        help="one training run per method and seed (resumable), then checkpoint selection and a tournament",
+        description="Train every (method, seed) into OUT/<method>-seed<k>/ on this machine or on Ray; "
+        "--resume continues every unfinished run from its last checkpoint. --select then chooses each "
+        "run's checkpoint on the validation tracks, --tournament races the chosen policies (and "
+        "--tournament-agents) on the test tracks into OUT/tournament/.",
+    )
+    w.add_argument("--methods", type=_list, required=True, help="comma-separated method names or YAML files")
+    w.add_argument("--seeds", type=_seeds, default=(0,), help="comma-separated training seeds (default 0)")
+    w.add_argument("--steps", type=int, default=None, help="total steps of every run (default: each config's)")
+    w.add_argument("--out", required=True, help="sweep folder (on Ray: a path every node sees)")
+    w.add_argument("--resume", action="store_true", help="continue the sweep in --out")
+    w.add_argument("--set", type=_set, action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key of every run (repeatable), as in mjrace train")
+    w.add_argument("--cpus-per-run", type=float, default=None,
+                   help="CPU cores a run declares (default: training.n_envs for subproc envs, else 1)")
+    w.add_argument("--select", action="store_true", help="choose each run's checkpoint on the validation tracks")
+    w.add_argument("--select-tracks", type=_list, default=("val",), help="selection tracks or groups (default val)")
+    w.add_argument("--select-opponent", default="mcts-lqr", help="selection opponent (default mcts-lqr)")
+    w.add_argument("--select-races", type=int, default=2, help="selection races per candidate and track (default 2)")
+    w.add_argument("--tournament", action="store_true", help="race the runs' (chosen) policies in a tournament")
+    w.add_argument("--tournament-agents", type=_list, default=(),
+                   help="further agents of the tournament, comma-separated (e.g. mcts-lqr)")
+    w.add_argument("--tournament-tracks", type=_list, default=("test-0", "test-1"),
+                   help="tournament tracks (default test-0,test-1)")
+    w.add_argument("--tournament-races", type=int, default=20, help="tournament races per pair and track (default 20)")
+    w.add_argument("--laps", type=int, default=3, help="laps of the selection and tournament races (default 3)")
+    add_backend_args(w, "local backend: runs side by side (default: as many as the cores allow)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bars")
+    w.set_defaults(func=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from mjrace.eval.backends import backend_config, make_backend, report_failures
+    from mjrace.eval.tournament import TournamentConfig
+    from mjrace.train.selection import SelectionConfig
+    from mjrace.train.sweep import SweepConfig, run_sweep
+
+    if args.select_races < 1 or args.tournament_races < 1 or args.laps < 1:
+        raise ConfigError("--select-races, --tournament-races and --laps must be >= 1")
+    if args.tournament:
+        from mjrace.envs import assets
+        from mjrace.eval.cli import _check_agents
+
+        _check_agents(args.tournament_agents)
+        for tr in args.tournament_tracks:
+            assets.track(tr)
+    bcfg = backend_config(args)
+    select = (SelectionConfig(tracks=args.select_tracks, opponent=args.select_opponent,
+                              races_per_track=args.select_races, laps=args.laps) if args.select else None)
+    tournament = (TournamentConfig(agents=args.tournament_agents, tracks=args.tournament_tracks,
+                                   races_per_pair=args.tournament_races, laps=args.laps)
+                  if args.tournament else None)
+    cfg = SweepConfig(methods=args.methods, seeds=args.seeds, steps=args.steps, overrides=dict(args.set),
+                      cpus_per_run=args.cpus_per_run, select=select, tournament=tournament)
+    with make_backend(bcfg, default_workers=None) as backend:
+        summary = run_sweep(cfg, args.out, resume=args.resume, backend=backend, progress=not args.no_progress)
+    print(json.dumps(summary, indent=2))
+    report_failures("run(s)", summary["failed_runs"],
+                    "run the same command with --resume to continue them from their last checkpoints")
+    failed_races = summary.get("tournament", {}).get("failed_races", [])
+    report_failures("tournament race(s)", failed_races, "run the same command with --resume to race them")
+    return 1 if summary["failed_runs"] or failed_races else 0
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -67,11 +151,14 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _select(args: argparse.Namespace) -> int:
+    from mjrace.eval.backends import backend_config, make_backend
     from mjrace.train.selection import SelectionConfig, select_checkpoint
 
+    bcfg = backend_config(args)
     cfg = SelectionConfig(tracks=tuple(t for t in args.tracks.split(",") if t), opponent=args.opponent,
                           races_per_track=args.races, laps=args.laps, from_frac=args.from_frac,
-                          every=args.every, workers=args.workers)
-    summary = select_checkpoint(args.run, cfg, progress=not args.no_progress)
+                          every=args.every, workers=bcfg.workers or 1)
+    with make_backend(bcfg) as backend:
+        summary = select_checkpoint(args.run, cfg, progress=not args.no_progress, backend=backend)
     print(json.dumps({k: summary[k] for k in ("run", "best", "policy")}, indent=2))
     return 0

@@ -12,6 +12,11 @@ columns plus the candidate), appended candidate by candidate so that a stopped s
 with the next candidate; ``summary.json`` (per candidate: wins, laps, mean best lap over the
 racing line's estimate; the choice) written atomically; ``config.json`` (a resumed selection
 must use the same settings).
+
+The candidates race on a backend (:mod:`mjrace.eval.backends`: this machine's processes or Ray
+tasks, each candidate's policy file shipped to its worker); a candidate whose Ray worker was lost
+on every attempt is not recorded, and the selection stops with an error naming it once every
+other candidate is on disk (running it again races only the missing ones).
 """
 
 from __future__ import annotations
@@ -22,9 +27,12 @@ import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mjrace.errors import ConfigError, MjraceError
+
+if TYPE_CHECKING:
+    from mjrace.eval.backends import FileRef
 
 #: Columns of ``races.csv``: the candidate, then the training evaluation's columns.
 SELECTION_FIELDS_HEAD = ["candidate", "candidate_steps"]
@@ -44,7 +52,10 @@ class SelectionConfig:
         from_frac: candidates are the snapshots taken at or after this fraction of the run's
             total steps (and the final policy).
         every: keep every ``every``-th snapshot of that window, counted back from the newest.
-        workers: processes racing candidates side by side (one candidate per process).
+        workers: processes racing candidates side by side (one candidate per process) with the
+            default (local) backend.
+        cpus_per_candidate: CPU cores one candidate's races keep busy (what its Ray task
+            declares).
     """
 
     tracks: tuple[str, ...] = ("val",)
@@ -54,6 +65,7 @@ class SelectionConfig:
     from_frac: float = 0.5
     every: int = 2
     workers: int = 1
+    cpus_per_candidate: float = 1.0
 
     def __post_init__(self) -> None:
         if self.races_per_track < 1 or self.laps < 1 or self.every < 1 or self.workers < 1:
@@ -61,6 +73,8 @@ class SelectionConfig:
                               f"{self.races_per_track}, {self.laps}, {self.every}, {self.workers}")
         if not 0.0 <= self.from_frac <= 1.0:
             raise ConfigError(f"selection: from_frac must be in [0, 1], got {self.from_frac}")
+        if not self.cpus_per_candidate > 0:
+            raise ConfigError(f"selection: cpus_per_candidate must be > 0, got {self.cpus_per_candidate}")
 
     def track_list(self) -> list[str]:
         """The tracks with group names expanded; a test track is refused."""
@@ -99,12 +113,14 @@ def candidates(run: Path, cfg: SelectionConfig) -> list[tuple[str, int]]:
     return [*kept, ("policy.zip", final_steps)]
 
 
-def _race_candidate(run: str, name: str, steps: int, cfg: SelectionConfig, tracks: list[str]) -> list[dict]:
-    """All validation races of one candidate (runs in a worker process)."""
+def _race_candidate(run: str, name: str, steps: int, cfg: SelectionConfig, tracks: list[str],
+                    policy: FileRef | None = None) -> list[dict]:
+    """All validation races of one candidate (a worker's job); ``policy``: the candidate's file
+    as shipped by the backend (default: ``run/name`` read where the worker is)."""
     from mjrace.control.agent import make_agent
     from mjrace.train.callbacks import evaluation_races
 
-    path = str(Path(run) / name)
+    path = policy.local_path() if policy is not None else str(Path(run) / name)
     rows = evaluation_races(lambda: make_agent(path), cfg.opponent, tracks, cfg.races_per_track,
                             cfg.laps, steps=steps)
     return [{"candidate": name, "candidate_steps": steps, **r} for r in rows]
@@ -123,11 +139,12 @@ def score(rows: list[dict]) -> dict[str, Any]:
 
 
 def select_checkpoint(run: str | os.PathLike, cfg: SelectionConfig | None = None, progress: bool = True,
-                      on_candidate: Callable[[dict], None] | None = None) -> dict[str, Any]:
-    """Race the candidates of ``run`` (resuming), choose the best, copy it to
-    ``RUN/policy_val_best.zip``; returns the summary."""
+                      on_candidate: Callable[[dict], None] | None = None, backend: Any = None) -> dict[str, Any]:
+    """Race the candidates of ``run`` (resuming) on ``backend`` (default: the local one with
+    ``cfg.workers`` processes), choose the best, copy it to ``RUN/policy_val_best.zip``; returns
+    the summary."""
     from mjrace.control.agent import is_agent
-    from mjrace.eval.parallel import run_jobs
+    from mjrace.eval.backends import JobFailure, LocalBackend, Resources
     from mjrace.eval.race_runner import write_json_atomic
     from mjrace.train.callbacks import EVAL_FIELDS, read_csv, write_csv_atomic
 
@@ -141,6 +158,7 @@ def select_checkpoint(run: str | os.PathLike, cfg: SelectionConfig | None = None
     out.mkdir(exist_ok=True)
     settings = {**asdict(cfg), "tracks": tracks}
     settings.pop("workers")
+    settings.pop("cpus_per_candidate")
     cfg_p = out / "config.json"
     if cfg_p.exists():
         old = json.loads(cfg_p.read_text())
@@ -176,11 +194,19 @@ def select_checkpoint(run: str | os.PathLike, cfg: SelectionConfig | None = None
             bar.update(1)
             bar.set_postfix_str(f"{sc['steps']}: {sc['wins']}/{sc['races']} wins")
 
-    jobs = [(str(run), p, s, cfg, tracks) for p, s in todo]
-    for _, rows in run_jobs(_race_candidate, jobs, cfg.workers):
-        done(rows)
+    backend = backend if backend is not None else LocalBackend(cfg.workers)
+    jobs = [(str(run), p, s, cfg, tracks, backend.ship(run / p)) for p, s in todo]
+    failed = []
+    for i, rows in backend.run(_race_candidate, jobs, Resources(cpus=cfg.cpus_per_candidate)):
+        if isinstance(rows, JobFailure):
+            failed.append(f"{todo[i][0]} ({rows.error}; {rows.attempts} attempts)")
+        else:
+            done(rows)
     if bar is not None:
         bar.close()
+    if failed:
+        raise MjraceError(f"selection of {str(run)!r}: {len(failed)} candidate(s) failed on every attempt: "
+                          f"{'; '.join(failed)}; the others are in {str(rows_p)!r}: run it again to race the rest")
     table = sorted((score(by_cand[p]) for p, _ in cands), key=lambda sc: sc["steps"])
     best = max(table, key=lambda sc: sc["key"])
     dest = run / "policy_val_best.zip"
