@@ -343,6 +343,10 @@ def test_tournament_refuses_to_resume_other_settings(tmp_path, monkeypatch):
     (["--laps", "0"], ">= 1"),
     (["--car", "nosuchcar"], "unknown car"),
     (["--workers", "0"], "workers must be >= 1"),
+    (["--address", "127.0.0.1:6379"], "use it with --backend ray"),
+    (["--backend", "ray", "--workers", "2"], "--workers sets the local backend"),
+    (["--backend", "ray", "--address", "127.0.0.1:1"], "cannot reach the Ray cluster at '127.0.0.1:1'"),
+    (["--backend", "ray", "--retries", "-1"], "retries must be >= 0"),
 ])
 def test_cli_tournament_bad_input_exits_2(args, message, tmp_path, capsys):
     out = tmp_path / "tour"

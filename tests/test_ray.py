@@ -210,3 +210,41 @@ def test_mjrace_works_without_ray(tmp_path, monkeypatch, capsys):
     assert main([*args, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 2
     err = capsys.readouterr().err
     assert "pip install 'mjrace[ray]'" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_selection_and_tournament_of_a_sweep_on_ray_equal_the_local_ones(ray_local, tmp_path, capsys):
+    """A finished 1-run sweep, copied twice, then resumed with --select --tournament on each
+    backend: the same selection races (the candidates shipped to the workers), the same choice,
+    the same tournament records; and `mjrace select-checkpoint --backend ray` agrees."""
+    import csv
+
+    from helpers import set_args
+
+    base = ["sweep", "--methods", "ours", "--seeds", "0", "--steps", "128", *set_args(TINY_SWEEP),
+            "--no-progress"]
+    assert main([*base, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
+    shutil.copytree(tmp_path / "local", tmp_path / "ray")
+    more = ["--resume", "--laps", "1", "--select", "--select-tracks", "oval", "--select-opponent", "pure-pursuit",
+            "--select-races", "1", "--select-from-frac", "0", "--select-every", "1",
+            "--tournament", "--tournament-agents", "pure-pursuit,lqr",
+            "--tournament-tracks", "oval", "--tournament-races", "1"]
+    assert main([*base, "--out", str(tmp_path / "local"), "--workers", "1", *more]) == 0
+    assert main([*base, "--out", str(tmp_path / "ray"), "--backend", "ray", *more]) == 0
+    capsys.readouterr()
+
+    def selection(root: Path) -> list[dict]:
+        return sorted(csv.DictReader(open(root / "ours-seed0" / "selection" / "races.csv")),
+                      key=lambda r: r["candidate"])
+
+    assert selection(tmp_path / "ray") == selection(tmp_path / "local") and len(selection(tmp_path / "local")) == 2
+    for f in ("ours-seed0/policy_val_best.zip", "tournament/summary.json"):
+        assert (tmp_path / "ray" / f).read_bytes() == (tmp_path / "local" / f).read_bytes()
+    assert (tournament._done_ids(tmp_path / "ray" / "tournament" / "races.jsonl")
+            == tournament._done_ids(tmp_path / "local" / "tournament" / "races.jsonl"))
+    run = tmp_path / "ray" / "ours-seed0"
+    shutil.rmtree(run / "selection")
+    assert main(["select-checkpoint", str(run), "--tracks", "oval", "--opponent", "pure-pursuit", "--races", "1",
+                 "--laps", "1", "--from-frac", "0", "--every", "1", "--backend", "ray", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert selection(tmp_path / "ray") == selection(tmp_path / "local")

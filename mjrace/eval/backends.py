@@ -83,6 +83,8 @@ class BackendConfig:
         max_retries: Ray only: times a job whose worker was lost is started again.
         num_cpus: Ray only, when it starts its own local Ray: the CPUs it offers (``None``: all
             of this machine's).
+        connect_timeout_s: Ray only: seconds to wait for a ``host:port`` address to accept a
+            connection before giving up with an error (Ray itself would retry for minutes).
     """
 
     kind: str = "local"
@@ -90,6 +92,7 @@ class BackendConfig:
     workers: int | None = None
     max_retries: int = 2
     num_cpus: int | None = None
+    connect_timeout_s: float = 5.0
 
     def __post_init__(self) -> None:
         if self.kind not in BACKENDS:
@@ -98,6 +101,8 @@ class BackendConfig:
             raise ConfigError(f"workers must be >= 1, got {self.workers}")
         if self.max_retries < 0:
             raise ConfigError(f"retries must be >= 0, got {self.max_retries}")
+        if not self.connect_timeout_s > 0:
+            raise ConfigError(f"connect_timeout_s must be > 0, got {self.connect_timeout_s}")
         if self.kind == "local" and self.address is not None:
             raise ConfigError("--address names a Ray cluster: use it with --backend ray")
         if self.kind == "ray" and self.workers is not None:
@@ -220,6 +225,20 @@ def _import_ray():
     return ray
 
 
+def _check_reachable(address: str, timeout_s: float) -> None:
+    """A clear error, at once, when a ``host:port`` address accepts no connection."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", "ray://...": Ray resolves them
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise MjraceError(f"cannot reach the Ray cluster at {address!r} ({exc}); start it with "
+                          f"`ray start --head --port {port}` or check the address") from None
+
+
 class RayBackend:
     """Jobs as Ray tasks, on the cluster at ``address`` or on a Ray started here.
 
@@ -230,12 +249,14 @@ class RayBackend:
 
     name = "ray"
 
-    def __init__(self, address: str | None = None, max_retries: int = 2, num_cpus: int | None = None) -> None:
+    def __init__(self, address: str | None = None, max_retries: int = 2, num_cpus: int | None = None,
+                 connect_timeout_s: float = 5.0) -> None:
         if max_retries < 0:
             raise ConfigError(f"retries must be >= 0, got {max_retries}")
         self.address = address
         self.max_retries = max_retries
         self.num_cpus = num_cpus
+        self.connect_timeout_s = connect_timeout_s
         self._ray: Any = None
         self._owned = False
         self._refs: dict[str, ShippedFile] = {}
@@ -253,10 +274,11 @@ class RayBackend:
                 # "local": always a Ray of our own, never a cluster found by chance on this machine
                 kwargs.update(address="local", num_cpus=self.num_cpus)
             else:
+                _check_reachable(self.address, self.connect_timeout_s)
                 kwargs["address"] = self.address
             try:
                 ray.init(**kwargs)
-            except ConnectionError as exc:
+            except (ConnectionError, ValueError) as exc:
                 raise MjraceError(f"cannot reach the Ray cluster at {self.address!r}: {exc}") from None
             self._owned = True
         self._ray = ray
@@ -336,7 +358,9 @@ def make_backend(cfg: BackendConfig | None = None, default_workers: int | None =
     """The backend ``cfg`` describes (``None``: the local one with ``default_workers``)."""
     cfg = cfg or BackendConfig()
     if cfg.kind == "ray":
-        return RayBackend(cfg.address, cfg.max_retries, cfg.num_cpus)
+        if cfg.address is not None:  # fail before any work starts, not at the first job
+            _check_reachable(cfg.address, cfg.connect_timeout_s)
+        return RayBackend(cfg.address, cfg.max_retries, cfg.num_cpus, cfg.connect_timeout_s)
     return LocalBackend(cfg.workers if cfg.workers is not None else default_workers)
 
 

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from mjrace.errors import ConfigError
-from mjrace.eval.backends import FileRef, JobFailure, LocalBackend, Resources
+from mjrace.eval.backends import Backend, FileRef, JobFailure, LocalBackend, Resources
 from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
 
 
@@ -151,7 +151,7 @@ def run_tournament(
     out_dir: str | os.PathLike,
     progress: bool = True,
     on_race: Callable[[dict], None] | None = None,
-    backend: Any = None,
+    backend: Backend | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the tournament on ``backend`` (default: the local one with
     ``cfg.workers`` processes); returns the summary."""

@@ -93,6 +93,8 @@ def _register_sweep(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--select-tracks", type=_list, default=("val",), help="selection tracks or groups (default val)")
     w.add_argument("--select-opponent", default="mcts-lqr", help="selection opponent (default mcts-lqr)")
     w.add_argument("--select-races", type=int, default=2, help="selection races per candidate and track (default 2)")
+    w.add_argument("--select-from-frac", type=float, default=0.5, help="first candidate's fraction of a run (default 0.5)")
+    w.add_argument("--select-every", type=int, default=2, help="every k-th snapshot, counted back from the end (default 2)")
     w.add_argument("--tournament", action="store_true", help="race the runs' (chosen) policies in a tournament")
     w.add_argument("--tournament-agents", type=_list, default=(),
                    help="further agents of the tournament, comma-separated (e.g. mcts-lqr)")
@@ -122,7 +124,8 @@ def _sweep(args: argparse.Namespace) -> int:
             assets.track(tr)
     bcfg = backend_config(args)
     select = (SelectionConfig(tracks=args.select_tracks, opponent=args.select_opponent,
-                              races_per_track=args.select_races, laps=args.laps) if args.select else None)
+                              races_per_track=args.select_races, laps=args.laps, from_frac=args.select_from_frac,
+                              every=args.select_every) if args.select else None)
     tournament = (TournamentConfig(agents=args.tournament_agents, tracks=args.tournament_tracks,
                                    races_per_pair=args.tournament_races, laps=args.laps)
                   if args.tournament else None)

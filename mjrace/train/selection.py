@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 from mjrace.errors import ConfigError, MjraceError
 
 if TYPE_CHECKING:
-    from mjrace.eval.backends import FileRef
+    from mjrace.eval.backends import Backend, FileRef
 
 #: Columns of ``races.csv``: the candidate, then the training evaluation's columns.
 SELECTION_FIELDS_HEAD = ["candidate", "candidate_steps"]
@@ -139,7 +139,7 @@ def score(rows: list[dict]) -> dict[str, Any]:
 
 
 def select_checkpoint(run: str | os.PathLike, cfg: SelectionConfig | None = None, progress: bool = True,
-                      on_candidate: Callable[[dict], None] | None = None, backend: Any = None) -> dict[str, Any]:
+                      on_candidate: Callable[[dict], None] | None = None, backend: Backend | None = None) -> dict[str, Any]:
     """Race the candidates of ``run`` (resuming) on ``backend`` (default: the local one with
     ``cfg.workers`` processes), choose the best, copy it to ``RUN/policy_val_best.zip``; returns
     the summary."""

@@ -37,6 +37,7 @@ from typing import Any
 import yaml
 
 from mjrace.errors import ConfigError, MjraceError
+from mjrace.eval.backends import Backend
 from mjrace.eval.tournament import TournamentConfig
 from mjrace.train.selection import SelectionConfig
 
@@ -155,7 +156,7 @@ def run_sweep(
     cfg: SweepConfig,
     out_dir: str | os.PathLike,
     resume: bool = False,
-    backend: Any = None,
+    backend: Backend | None = None,
     progress: bool = True,
     on_run: Callable[[str, dict], None] | None = None,
 ) -> dict[str, Any]:
