@@ -13,7 +13,11 @@ fresh folder and from a cold start, as one command would:
   without ``--address`` adds once per command.
 
 Each figure is the median of its repeats (every repeat is listed too); ratios are against the
-local median. ``same_results`` says whether every ``races.jsonl`` holds the same records and
+local median. On a machine shared with other work the wall times say less than the CPU
+accounting beside them (Linux ``/proc``, every process this bench started, sampled twice a
+second): ``cpu_s`` of the race workers and of Ray's own processes (GCS, raylet, agents: the
+backend's real overhead) and ``runqueue_wait_s``, the time the race workers were ready to run
+but waited for a core. ``same_results`` says whether every ``races.jsonl`` holds the same records and
 every summary is equal. ``load_avg`` is the machine's 1-minute load before and after (other
 work on the machine makes both backends slower alike, not the ratio exact).
 
@@ -30,6 +34,77 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+
+
+class ProcessSampler:
+    """CPU and run-queue wait of this process's descendants, by kind (Linux ``/proc``)."""
+
+    DAEMONS = ("gcs_server", "raylet", "ray::DashboardAgent", "ray::RuntimeEnvAgent", "ray::Dashboard")
+
+    def __init__(self, period_s: float = 0.5) -> None:
+        import threading
+
+        self.period_s = period_s
+        self.seen: dict[int, tuple[str, float, float]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    @staticmethod
+    def _procs() -> dict[int, tuple[int, str, float, float]]:
+        tick = os.sysconf("SC_CLK_TCK")
+        out = {}
+        for d in os.listdir("/proc"):
+            if not d.isdigit():
+                continue
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+                comm = open(f"/proc/{d}/comm").read().strip()
+                wait = int(open(f"/proc/{d}/schedstat").read().split()[1]) / 1e9
+            except OSError:
+                continue
+            fields = stat[stat.rindex(")") + 2:].split()
+            out[int(d)] = (int(fields[1]), comm, (int(fields[11]) + int(fields[12])) / tick, wait)
+        return out
+
+    def _loop(self) -> None:
+        me = os.getpid()
+        while not self._stop.is_set():
+            procs = self._procs()
+            family = {me}
+            grew = True
+            while grew:
+                new = {p for p, (pp, *_) in procs.items() if pp in family} - family
+                family |= new
+                grew = bool(new)
+            for p in family - {me}:
+                _, comm, cpu, wait = procs[p]
+                kind = "ray_daemons" if comm in self.DAEMONS or comm == "python" and self._is_ray_helper(p) else "workers"
+                self.seen[p] = (kind, cpu, wait)
+            self._stop.wait(self.period_s)
+
+    @staticmethod
+    def _is_ray_helper(pid: int) -> bool:
+        try:
+            cmd = open(f"/proc/{pid}/cmdline").read()
+        except OSError:
+            return False
+        return "/ray/" in cmd and "default_worker.py" not in cmd
+
+    def __enter__(self) -> ProcessSampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def totals(self) -> dict[str, dict[str, float]]:
+        cpu: dict[str, float] = {}
+        wait: dict[str, float] = {}
+        for kind, c, w in self.seen.values():
+            cpu[kind] = cpu.get(kind, 0.0) + c
+            wait[kind] = wait.get(kind, 0.0) + w
+        return {"cpu_s": cpu, "runqueue_wait_s": wait}
 
 
 def main() -> None:
@@ -54,6 +129,8 @@ def main() -> None:
     times: dict[str, list[float]] = {"local": [], "ray": [], "ray_start": []}
     summaries, records = [], []
 
+    accounts: dict[str, list[dict]] = {"local": [], "ray": []}
+
     def timed(name: str, backend) -> float:
         t0 = time.perf_counter()
         summaries.append(run_tournament(cfg, tmp / name, progress=False, backend=backend))
@@ -63,19 +140,29 @@ def main() -> None:
 
     cluster_cpus = 0.0
     for k in range(args.repeats):
-        times["local"].append(timed(f"local-{k}", LocalBackend(args.cpus)))
+        with ProcessSampler() as sampler:
+            times["local"].append(timed(f"local-{k}", LocalBackend(args.cpus)))
+        accounts["local"].append(sampler.totals())
         ray = RayBackend(address=args.address, num_cpus=None if args.address else args.cpus)
-        t0 = time.perf_counter()
-        r = ray.start()
-        start_s = time.perf_counter() - t0
-        cluster_cpus = r.cluster_resources().get("CPU", 0.0)
-        try:
-            times["ray"].append(timed(f"ray-{k}", ray))
-        finally:
+        with ProcessSampler() as sampler:
             t0 = time.perf_counter()
-            ray.close()
-            times["ray_start"].append(start_s + time.perf_counter() - t0)
+            r = ray.start()
+            start_s = time.perf_counter() - t0
+            cluster_cpus = r.cluster_resources().get("CPU", 0.0)
+            try:
+                times["ray"].append(timed(f"ray-{k}", ray))
+            finally:
+                t0 = time.perf_counter()
+                ray.close()
+                times["ray_start"].append(start_s + time.perf_counter() - t0)
+        accounts["ray"].append(sampler.totals())
     med = {k: statistics.median(v) for k, v in times.items()}
+
+    def median_account(kind: str) -> dict[str, dict[str, float]]:
+        rows = accounts[kind]
+        return {m: {k: round(statistics.median(r[m].get(k, 0.0) for r in rows), 2)
+                    for k in sorted({k for r in rows for k in r[m]})} for m in ("cpu_s", "runqueue_wait_s")}
+
     print(json.dumps({
         "races": summaries[0]["n_races"], "agents": list(agents), "track": args.track, "laps": args.laps,
         "local_workers": args.cpus, "ray_cpus": cluster_cpus, "ray_address": args.address,
@@ -84,6 +171,7 @@ def main() -> None:
         "ratio": round(med["ray"] / med["local"], 3),
         "ratio_with_start": round((med["ray"] + med["ray_start"]) / med["local"], 3),
         "all_s": {k: [round(t, 2) for t in v] for k, v in times.items()},
+        "local_processes": median_account("local"), "ray_processes": median_account("ray"),
         "same_results": all(r == records[0] for r in records) and all(s == summaries[0] for s in summaries),
         "failed_races": sum(len(s["failed_races"]) for s in summaries),
         "load_avg": [round(load0, 2), round(os.getloadavg()[0], 2)],

@@ -65,3 +65,17 @@ def race_unless_seed_1(setup, files=None):
     if setup.seed == 1:
         os._exit(1)
     return tournament._race(setup, files)
+
+
+def rendezvous(folder: str, me: str, other: str, timeout_s: float) -> bool:
+    """Mark ``me`` as running and wait up to ``timeout_s`` for ``other`` to be running too:
+    whether the two jobs ran side by side."""
+    import time
+
+    Path(folder, me).touch()
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if Path(folder, other).exists():
+            return True
+        time.sleep(0.02)
+    return False

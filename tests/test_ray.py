@@ -98,6 +98,13 @@ def test_a_job_lost_on_every_attempt_is_reported_and_job_errors_are_raised(ray_l
     assert type(err.value).__module__.startswith("mjrace")
 
 
+def test_a_dead_local_worker_is_one_clean_error(tmp_path):
+    """The local pool cannot retry (it cannot tell whose job killed it): one MjraceError."""
+    log = tmp_path / "attempts"
+    with pytest.raises(MjraceError, match="worker process died"):
+        list(LocalBackend(2).run(ray_jobs.always_dies, [(str(log),), (str(log),)]))
+
+
 def test_shipped_files_do_not_need_the_drivers_path(ray_local, tmp_path):
     p = tmp_path / "policy.zip"
     p.write_bytes(os.urandom(1000))
@@ -107,6 +114,20 @@ def test_shipped_files_do_not_need_the_drivers_path(ray_local, tmp_path):
     p.unlink()  # only the object store has it now
     assert [r for _, r in backend.run(ray_jobs.read_shipped, [(ref,)], Resources(cpus=0.5))] == [data]
     assert LocalBackend().ship(tmp_path / "x.zip").local_path() == str(tmp_path / "x.zip")
+
+
+def test_jobs_declare_their_cpus(ray_local, tmp_path):
+    """On 2 CPUs, jobs of 2 CPUs each run one at a time, jobs of 1 CPU two at a time."""
+    backend = RayBackend()
+
+    def side_by_side(cpus: float, timeout_s: float) -> list[bool]:
+        d = tmp_path / str(cpus)
+        d.mkdir()
+        jobs = [(str(d), "a", "b", timeout_s), (str(d), "b", "a", timeout_s)]
+        return [seen for _, seen in sorted(backend.run(ray_jobs.rendezvous, jobs, [Resources(cpus=cpus)] * 2))]
+
+    assert side_by_side(1.0, 60.0) == [True, True]
+    assert sorted(side_by_side(2.0, 2.0)) == [False, True]  # the first waited in vain; the second found its mark
 
 
 class _LosingSeed1(RayBackend):
@@ -155,7 +176,8 @@ def test_sweep_on_ray_finishes_and_resumes_after_a_run_is_killed(ray_local, tmp_
     and leaves the finished one alone."""
     from mjrace.train.sweep import SweepConfig, run_status, run_sweep
 
-    cfg = SweepConfig(methods=("ours",), seeds=(0, 1), steps=256, overrides=TINY_SWEEP)
+    # 8 rollouts: the kill after the first checkpoint has 7 rollouts' time (about 2 s) to land
+    cfg = SweepConfig(methods=("ours",), seeds=(0, 1), steps=512, overrides=TINY_SWEEP)
     out = tmp_path / "sweep"
     victim, other = out / "ours-seed1", out / "ours-seed0"
     killed: list[int] = []
@@ -165,16 +187,16 @@ def test_sweep_on_ray_finishes_and_resumes_after_a_run_is_killed(ray_local, tmp_
     watcher.join()
     assert len(killed) == 1
     assert [f["id"] for f in s["failed_runs"]] == ["ours-seed1"] and s["runs"]["ours-seed1"]["status"] == "failed"
-    assert (s["runs"]["ours-seed0"]["status"], s["runs"]["ours-seed0"]["steps"]) == ("done", 256)
-    assert run_status(other) == ("done", 256)
+    assert (s["runs"]["ours-seed0"]["status"], s["runs"]["ours-seed0"]["steps"]) == ("done", 512)
+    assert run_status(other) == ("done", 512)
     status, steps = run_status(victim)
-    assert status == "partial" and 64 <= steps < 256
+    assert status == "partial" and 64 <= steps < 512
     finished = (other / "checkpoints" / "latest.json").stat().st_mtime_ns
     with pytest.raises(MjraceError, match="--resume"):
         run_sweep(cfg, out, backend=RayBackend(), progress=False)
     s = run_sweep(cfg, out, resume=True, backend=RayBackend(max_retries=0), progress=False)
     assert s["failed_runs"] == [] and {r["status"] for r in s["runs"].values()} == {"done"}
-    assert run_status(victim) == ("done", 256) and _curve_steps(victim) == [64, 128, 192, 256]
+    assert run_status(victim) == ("done", 512) and _curve_steps(victim) == list(range(64, 513, 64))
     assert (other / "checkpoints" / "latest.json").stat().st_mtime_ns == finished  # not run again
     assert json.loads((victim / "worker.json").read_text())["pid"] != killed[0]
     assert (victim / "policy.zip").read_bytes() != (other / "policy.zip").read_bytes()  # seeds differ
@@ -186,15 +208,15 @@ def test_sweep_on_ray_retries_a_killed_run_from_its_checkpoint(ray_local, tmp_pa
     last checkpoint: the sweep finishes without a resume."""
     from mjrace.train.sweep import SweepConfig, run_status, run_sweep
 
-    cfg = SweepConfig(methods=("ours",), seeds=(5,), steps=256, overrides=TINY_SWEEP)
+    cfg = SweepConfig(methods=("ours",), seeds=(5,), steps=512, overrides=TINY_SWEEP)
     run = tmp_path / "ours-seed5"
     killed: list[int] = []
     watcher = threading.Thread(target=_kill_after_first_checkpoint, args=(run, killed), daemon=True)
     watcher.start()
     s = run_sweep(cfg, tmp_path, backend=RayBackend(max_retries=2), progress=False)
     watcher.join()
-    assert len(killed) == 1 and s["failed_runs"] == [] and run_status(run) == ("done", 256)
-    assert _curve_steps(run) == [64, 128, 192, 256]
+    assert len(killed) == 1 and s["failed_runs"] == [] and run_status(run) == ("done", 512)
+    assert _curve_steps(run) == list(range(64, 513, 64))
     assert json.loads((run / "worker.json").read_text())["pid"] != killed[0]
 
 

@@ -6,7 +6,9 @@ argument tuples and yields ``(index, result)`` as each job ends, so that the cal
 result to disk at once (a stopped study resumes where it left off):
 
 * :class:`LocalBackend` -- :func:`mjrace.eval.parallel.run_jobs`, spawned processes on this
-  machine (``workers == 1``: in this process, in order). An exception in a job is raised.
+  machine (``workers == 1``: in this process, in order). An exception in a job is raised; a
+  worker process that dies stops the run with an error (the pool cannot tell whose job it
+  was), the results yielded so far being on disk already.
 * :class:`RayBackend` -- one Ray task per job, declaring the job's :class:`Resources` so that a
   cluster packs them onto its nodes. A job whose worker process or node is lost (killed, out of
   memory, a node gone) is run again up to ``max_retries`` times; if it is still lost, it is
@@ -197,11 +199,18 @@ class LocalBackend:
 
     def run(self, fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]],
             resources: ResourceSpec = None) -> Iterator[tuple[int, Any]]:
+        from concurrent.futures.process import BrokenProcessPool
+
         from mjrace.eval.parallel import run_jobs
 
         per = _per_job(resources, len(jobs))
         most = max(per, key=lambda r: r.cpus, default=Resources())
-        yield from run_jobs(fn, jobs, self.workers_for(most))
+        try:
+            yield from run_jobs(fn, jobs, self.workers_for(most))
+        except BrokenProcessPool:
+            # the pool cannot tell whose job killed it, nor go on without the process
+            raise MjraceError("a worker process died (killed, or out of memory); the jobs that had "
+                              "finished are saved: run the command again to continue") from None
 
     def ship(self, path: str | os.PathLike) -> FileRef:
         return SharedFile(str(path))
@@ -358,6 +367,7 @@ def make_backend(cfg: BackendConfig | None = None, default_workers: int | None =
     """The backend ``cfg`` describes (``None``: the local one with ``default_workers``)."""
     cfg = cfg or BackendConfig()
     if cfg.kind == "ray":
+        _import_ray()  # fail before any work starts when Ray is not installed
         if cfg.address is not None:  # fail before any work starts, not at the first job
             _check_reachable(cfg.address, cfg.connect_timeout_s)
         return RayBackend(cfg.address, cfg.max_retries, cfg.num_cpus, cfg.connect_timeout_s)
