@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import tempfile
 import time
@@ -139,23 +140,26 @@ def main() -> None:
         return dt
 
     cluster_cpus = 0.0
-    for k in range(args.repeats):
-        with ProcessSampler() as sampler:
-            times["local"].append(timed(f"local-{k}", LocalBackend(args.cpus)))
-        accounts["local"].append(sampler.totals())
-        ray = RayBackend(address=args.address, num_cpus=None if args.address else args.cpus)
-        with ProcessSampler() as sampler:
-            t0 = time.perf_counter()
-            r = ray.start()
-            start_s = time.perf_counter() - t0
-            cluster_cpus = r.cluster_resources().get("CPU", 0.0)
-            try:
-                times["ray"].append(timed(f"ray-{k}", ray))
-            finally:
+    try:
+        for k in range(args.repeats):
+            with ProcessSampler() as sampler:
+                times["local"].append(timed(f"local-{k}", LocalBackend(args.cpus)))
+            accounts["local"].append(sampler.totals())
+            ray = RayBackend(address=args.address, num_cpus=None if args.address else args.cpus)
+            with ProcessSampler() as sampler:
                 t0 = time.perf_counter()
-                ray.close()
-                times["ray_start"].append(start_s + time.perf_counter() - t0)
-        accounts["ray"].append(sampler.totals())
+                r = ray.start()
+                start_s = time.perf_counter() - t0
+                cluster_cpus = r.cluster_resources().get("CPU", 0.0)
+                try:
+                    times["ray"].append(timed(f"ray-{k}", ray))
+                finally:
+                    t0 = time.perf_counter()
+                    ray.close()
+                    times["ray_start"].append(start_s + time.perf_counter() - t0)
+            accounts["ray"].append(sampler.totals())
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     med = {k: statistics.median(v) for k, v in times.items()}
 
     def median_account(kind: str) -> dict[str, dict[str, float]]:
