@@ -186,7 +186,7 @@ class HierarchicalAgent:
     def _plan_path(self, plan) -> OffsetPath:
         """The plan as a path: the racing line, moved to the planned lane at each planned
         checkpoint whose lane is not the one the racing line crosses (C1 blends in between)."""
-        assert self.planner is not None  # only called from act, after reset
+        assert self.planner is not None and self._s is not None  # only called from act, after reset
         g = self.planner.game
         L = self.track.length
         self._ramp_end = None
