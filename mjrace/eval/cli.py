@@ -1,9 +1,11 @@
-"""``mjrace race`` (one race, table, JSON, video, plot), ``mjrace tournament`` and ``mjrace view``
-(a race you drive in MuJoCo's viewer)."""
+"""``mjrace race`` (one race, table, JSON, video, plot), ``mjrace tournament``, ``mjrace
+robustness`` (agents alone and in pairs over a track set) and ``mjrace view`` (a race you drive
+in MuJoCo's viewer)."""
 
 from __future__ import annotations
 
 import argparse
+import itertools
 
 from mjrace.errors import MjraceError, UnknownNameError
 
@@ -13,6 +15,22 @@ def _agents(text: str) -> tuple[str, ...]:
     if not names:
         raise argparse.ArgumentTypeError("give at least one agent name")
     return names
+
+
+def _agent_list(text: str) -> tuple[str, ...]:
+    return () if text.strip() == "none" else _agents(text)
+
+
+def _pairs(text: str) -> tuple[tuple[str, str], ...] | str:
+    if text.strip() == "all":
+        return "all"
+    pairs = []
+    for item in text.split(","):
+        a, sep, b = item.strip().partition(":")
+        if not sep or not a.strip() or not b.strip() or ":" in b:
+            raise argparse.ArgumentTypeError(f"{item.strip()!r} is not a pair car0:car1 (e.g. mcts-lqr:lqr)")
+        pairs.append((a.strip(), b.strip()))
+    return tuple(pairs)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -60,6 +78,40 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--workers", type=int, default=1, help="processes racing side by side (default 1)")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=_tournament)
+
+    r = sub.add_parser(
+        "robustness",
+        help="drive agents alone and in pairs over a track set; finished, contacts, lap ratio "
+        "(resumable)",
+        description="Every agent of --agents drives --laps laps alone from the grid on every track "
+        "of --tracks (the best lap, a flying one from 2 laps on, is compared with the racing "
+        "line's lap-time estimate), and every pair of --pairs races --pair-races times --pair-laps "
+        "laps (car 0 starting left, then right). Prints per track and agent: verdict against the "
+        "targets, wall and rear-end contacts, best lap over the racing line, end reasons; then the "
+        "totals. Races are appended to OUT/races.jsonl as they end (re-running with the same OUT "
+        "resumes); OUT/summary.json, OUT/summary.csv and OUT/summary.md hold the summary.",
+    )
+    r.add_argument("--agents", type=_agent_list, default=("lqr", "mcts-lqr", "pure-pursuit"),
+                   help="agents alone, comma-separated; 'none' for no races alone "
+                   "(default: lqr,mcts-lqr,pure-pursuit)")
+    r.add_argument("--pairs", type=_pairs, default=(("mcts-lqr", "lqr"),),
+                   help="pairs as car0:car1, comma-separated, or 'all' (every pair of --agents) "
+                   "(default: mcts-lqr:lqr)")
+    r.add_argument("--no-pairs", action="store_true", help="no pair races")
+    r.add_argument("--tracks", default="shipped",
+                   help="track set: shipped | generated:N[:seed=S] | dir:FOLDER | registry "
+                   "names, groups or CSV files, comma-separated (default: shipped)")
+    r.add_argument("--scale", type=float, default=1.0, help="scale factor of the file tracks")
+    r.add_argument("--car", default="h2h", help="vehicle parameter set (default: h2h)")
+    r.add_argument("--laps", type=int, default=2, help="laps alone, from the grid (default 2)")
+    r.add_argument("--pair-laps", type=int, default=3, help="laps of a pair race (default 3)")
+    r.add_argument("--pair-races", type=int, default=2,
+                   help="races per pair and track, start sides alternating (default 2)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--out", required=True, help="output folder (resumes if it holds races)")
+    r.add_argument("--workers", type=int, default=1, help="processes racing side by side (default 1)")
+    r.add_argument("--no-progress", action="store_true")
+    r.set_defaults(func=_robustness)
 
     p = sub.add_parser(
         "view",
@@ -173,6 +225,30 @@ def _tournament(args: argparse.Namespace) -> int:
     summary = run_tournament(cfg, args.out, progress=not args.no_progress)
     print(format_summary(summary))
     print(f"results: {args.out}/races.jsonl, {args.out}/summary.md")
+    return 0
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    from mjrace.eval.robustness import RobustnessConfig, run_robustness  # lazy: start-up time
+    from mjrace.eval.robustness_report import format_report  # lazy: start-up time
+    from mjrace.task import assets  # lazy: start-up time
+
+    pairs = () if args.no_pairs else args.pairs
+    if pairs == "all":
+        pairs = tuple(itertools.combinations(args.agents, 2))
+        if not pairs:
+            raise MjraceError("--pairs all needs at least two --agents")
+    _check_agents(list(args.agents) + [a for p in pairs for a in p])
+    for key in ("laps", "pair_laps", "pair_races", "workers"):
+        if getattr(args, key) < 1:
+            raise MjraceError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
+    assets.car(args.car)  # fail early on an unknown car
+    cfg = RobustnessConfig(agents=args.agents, pairs=pairs, tracks=args.tracks, scale=args.scale,
+                           car=args.car, laps=args.laps, pair_laps=args.pair_laps,
+                           pair_races=args.pair_races, seed=args.seed)
+    summary = run_robustness(cfg, args.out, progress=not args.no_progress, workers=args.workers)
+    print(format_report(summary))
+    print(f"results: {args.out}/races.jsonl, {args.out}/summary.json, {args.out}/summary.csv")
     return 0
 
 
