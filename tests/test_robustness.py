@@ -113,7 +113,8 @@ def _car(agent, end="race_finished", laps=2, per_lap=(0, 0), rear=0, best=10.0):
 
 def _rec(track, mode, agents, cars, race=0, raceline=10.0):
     return {"id": f"{track}|{mode}|{'|'.join(agents)}|{race}", "track": track, "mode": mode,
-            "agents": list(agents), "race": race, "raceline_lap_time_s": raceline, "cars": cars}
+            "agents": list(agents), "race": race, "raceline_lap_time_s": raceline, "cars": cars,
+            "laps": 2, "seed": race, "start_side": "right" if race % 2 else "left" if mode == "pair" else None}
 
 
 def test_verdicts_follow_the_targets_of_the_config():
@@ -141,6 +142,10 @@ def test_verdicts_follow_the_targets_of_the_config():
     assert pair_b["end_reasons"] == "race_finished/stuck" and pair_b["laps_driven"] == 3 + 2
     assert "not finished" in pair_b["failed"] and "2 wall contacts in a lap" in pair_b["failed"]
     assert set(ROW_KEYS) <= set(pair_b)
+    # The replay command is the worst race of the row: for lqr the race it did not finish.
+    assert pair_b["replay"] == ("mjrace race --track oval --car h2h --agents mcts-lqr,lqr --laps 2 "
+                                "--seed 1 --start-side right")
+    assert pair_a["replay"].endswith("--seed 0 --start-side left")
     # The same races judged by other targets: the verdicts are the config's, not literals.
     lax = RobustnessConfig(tracks="oval", alone_targets={"mcts-lqr": Target(max_wall_per_lap=1)},
                            pair_target=Target(finish=False, max_wall_per_lap=2))
@@ -153,11 +158,33 @@ def test_verdicts_follow_the_targets_of_the_config():
 def test_an_error_race_fails_its_row_and_wall_contacts_are_counted_per_lap():
     cfg = RobustnessConfig(tracks="oval", agents=("lqr",), pairs=())
     s = summarize([{"id": "x", "track": "oval", "mode": "alone", "agents": ["lqr"], "race": 0,
-                    "error": "RacelineError: no line"}], cfg, track_set("oval"))
+                    "laps": 2, "seed": 0, "error": "RacelineError: no line"}], cfg, track_set("oval"))
     (row,) = s["rows"]
     assert row["passed"] is False and "RacelineError" in row["failed"] and row["end_reasons"] == "error"
     assert _per_lap([0.5, 9.0, 10.5, 25.0], [10.0, 11.0], 3) == [2, 1, 1]
     assert _per_lap([10.0], [10.0, 11.0], 2) == [1, 0]  # at the line: the lap that ends there
+
+
+def test_contact_details_per_lap_and_after_the_other_car_finished():
+    from mjrace.eval.robustness import add_contact_details
+    from mjrace.eval.trace import TraceEvent
+
+    result = {"cars": [
+        {"total_time_s": 20.0, "end_reason": "race_finished", "laps_completed": 2, "lap_times_s": [11.0, 9.0]},
+        {"total_time_s": None, "end_reason": "stuck", "laps_completed": 1, "lap_times_s": [12.0]},
+    ]}
+    ev = [TraceEvent("rear_end", 1.0, 1, 0, 0), TraceEvent("contact", 1.0, 0, 0, 0),
+          TraceEvent("wall", 2.0, 1, 1.234, 5.678), TraceEvent("overtake", 3.0, 0, 0, 0, other=1),
+          TraceEvent("wall", 15.0, 0, 0, 0), TraceEvent("wall", 19.0, 1, 0, 0),
+          TraceEvent("wall", 21.0, 1, 0, 0), TraceEvent("wall", 22.0, 1, 0, 0)]
+    a, b = add_contact_details(result, ev, max_events=2)["cars"]
+    assert a["wall_contacts_per_lap"] == [0, 1] and a["rear_ends_per_lap"] == [0, 0]
+    assert b["wall_contacts_per_lap"] == [1, 3] and b["rear_ends_per_lap"] == [1, 0]
+    assert a["wall_contacts_after_other_finished"] == 0       # the other car never finished
+    assert b["wall_contacts_after_other_finished"] == 2       # at 21 and 22 s, after 20 s
+    assert b["events"] == [["rear_end", 1.0, 0, 0], ["wall", 2.0, 1.23, 5.68]]  # overtakes left out
+    alone = add_contact_details({"cars": [result["cars"][0]]}, [], 5)["cars"][0]
+    assert alone["wall_contacts_after_other_finished"] is None and alone["events"] == []
 
 
 def test_schedule_races_alone_then_pairs_with_alternating_sides():
@@ -207,6 +234,7 @@ def test_cli_run_writes_races_summary_json_and_csv(run, capsys):
         (car,) = r["cars"]
         assert car["end_reason"] and len(car["wall_contacts_per_lap"]) >= 1
         assert sum(car["wall_contacts_per_lap"]) == car["wall_collisions"]
+        assert car["wall_contacts_after_other_finished"] is None and sum(car["rear_ends_per_lap"]) == 0
     assert (out / "tracks" / "gen-ccw-moderate-3000.csv").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["n_races"] == 4 and summary["n_races_missing"] == 0 and len(summary["rows"]) == 4
@@ -224,6 +252,12 @@ def test_cli_run_writes_races_summary_json_and_csv(run, capsys):
         assert row["passed"] == (row["failed"] == "")
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["race_settings"]["laps"] == 1 and "gen-ccw-moderate-3000" in cfg["track_digests"]
+    # A row's replay command runs its race again, with the same result.
+    row = next(r for r in summary["rows"] if r["track"] == "oval" and r["agent"] == "lqr")
+    capsys.readouterr()
+    assert main([*row["replay"].split()[1:], "--no-progress", "--json", str(out / "replay.json")]) == 0
+    again = json.loads((out / "replay.json").read_text())["cars"][0]
+    assert again["best_lap_s"] == row["best_lap_s"] and again["wall_collisions"] == row["wall_contacts"]
 
 
 def test_cli_run_resumes_without_new_races_and_refuses_other_settings(run, capsys):
@@ -269,3 +303,9 @@ def test_pairs_in_two_workers_give_the_records_of_one(tmp_path):
     recs = {r["id"]: r for r in _lines(tmp_path / "a" / "races.jsonl")}
     assert [c["start_side"] for c in recs["oval|pair|mcts-lqr|lqr|0"]["cars"]] == ["left", "right"]
     assert [c["start_side"] for c in recs["oval|pair|mcts-lqr|lqr|1"]["cars"]] == ["right", "left"]
+    for rec in recs.values():
+        for car in rec["cars"]:
+            assert sum(car["wall_contacts_per_lap"]) == car["wall_collisions"]
+            if rec["mode"] == "pair":
+                assert sum(car["rear_ends_per_lap"]) == car["opponent_collisions_from_behind"]
+                assert 0 <= car["wall_contacts_after_other_finished"] <= car["wall_collisions"]

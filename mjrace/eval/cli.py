@@ -48,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "baseline)")
     p.add_argument("--laps", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--start-side", choices=("left", "right"), default=None,
+                   help="car 0's grid slot (default: drawn from --seed)")
     p.add_argument("--video", default=None, help="write an mp4 of the race here")
     p.add_argument("--camera", choices=("tv", "chase", "overhead"), default="tv")
     p.add_argument("--fps", type=int, default=25)
@@ -187,7 +189,7 @@ def _race(args: argparse.Namespace) -> int:
         check_png_path(args.plot)
         trace = RaceTrace()
     setup = RaceSetup(track=args.track, scale=args.scale, car=args.car, agents=args.agents,
-                      laps=args.laps, seed=args.seed)
+                      laps=args.laps, seed=args.seed, start_side=args.start_side)
     result = run_race(setup, video=args.video, video_config=video_cfg, progress=not args.no_progress,
                       trace=trace)
     print(format_table(result))

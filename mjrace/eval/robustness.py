@@ -162,24 +162,40 @@ def _per_lap(times: list[float], lap_times: list[float], laps_driven: int) -> li
     return counts
 
 
+def add_contact_details(result: dict[str, Any], events: list, max_events: int) -> dict[str, Any]:
+    """Give each car of ``result`` (:func:`run_race`'s) ``wall_contacts_per_lap``,
+    ``rear_ends_per_lap`` (contacts in which it hit the other car from behind),
+    ``wall_contacts_after_other_finished`` (after another car's finish, when that car brakes to
+    a stop and rolls on the track; ``None`` alone) and its first ``max_events`` contacts
+    ``events`` (``[kind, time, x, y]``), from the race's
+    :class:`~mjrace.eval.trace.TraceEvent` list ``events``."""
+    finish = [c["total_time_s"] for c in result["cars"]]
+    for i, car in enumerate(result["cars"]):
+        finished = car["end_reason"] == "race_finished"
+        driven = car["laps_completed"] + (0 if finished else 1)
+        mine = [e for e in events if e.car == i and e.kind != "overtake"]
+        walls = [e.time for e in mine if e.kind == "wall"]
+        car["wall_contacts_per_lap"] = _per_lap(walls, car["lap_times_s"], driven)
+        rears = [e.time for e in mine if e.kind == "rear_end"]
+        car["rear_ends_per_lap"] = _per_lap(rears, car["lap_times_s"], driven)
+        others = [t for j, t in enumerate(finish) if j != i and t is not None]
+        car["wall_contacts_after_other_finished"] = (
+            None if len(finish) == 1 else sum(t > min(others) for t in walls) if others else 0)
+        car["events"] = [[e.kind, round(e.time, 2), round(e.x, 2), round(e.y, 2)]
+                         for e in mine[:max_events]]
+    return result
+
+
 def race_job(setup: RaceSetup, max_events: int) -> dict[str, Any]:
-    """One race (a worker's job): :func:`run_race`'s result, each car with
-    ``wall_contacts_per_lap`` and its first ``max_events`` contacts ``events``
-    (``[kind, time, x, y]``). A race that cannot be run on its track (e.g. no racing line)
-    returns ``{"error": message}`` instead of stopping the evaluation."""
+    """One race (a worker's job): :func:`run_race`'s result with :func:`add_contact_details`.
+    A race that cannot be run on its track (e.g. no racing line) returns
+    ``{"error": message}`` instead of stopping the evaluation."""
     trace = RaceTrace()
     try:
         result = run_race(setup, progress=False, trace=trace)
     except MjraceError as exc:
         return {"error": f"{type(exc).__name__}: {exc}"}
-    for i, car in enumerate(result["cars"]):
-        finished = car["end_reason"] == "race_finished"
-        driven = car["laps_completed"] + (0 if finished else 1)
-        walls = [e.time for e in trace.events_of(i, "wall")]
-        car["wall_contacts_per_lap"] = _per_lap(walls, car["lap_times_s"], driven)
-        events = [e for e in trace.events_of(i) if e.kind != "overtake"][:max_events]
-        car["events"] = [[e.kind, round(e.time, 2), round(e.x, 2), round(e.y, 2)] for e in events]
-    return result
+    return add_contact_details(result, trace.events, max_events)
 
 
 def _read_log(path: Path) -> dict[str, dict]:

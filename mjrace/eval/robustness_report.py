@@ -12,10 +12,12 @@ races on the track (one race alone; ``pair_races`` for a pair):
 | ``finished`` | every race ended with ``race_finished`` |
 | ``laps_completed``, ``laps_driven`` | completed laps over the races; laps driven counts a lap not completed as well |
 | ``wall_contacts``, ``max_wall_per_lap``, ``wall_per_lap`` | wall contacts: total, most in any one lap, total per lap driven |
-| ``rear_end_contacts``, ``max_rear_ends_per_race`` | contacts in which this car hit the other from behind: total, most in one race |
+| ``wall_after_other_finished`` | wall contacts after the other car had finished (it then brakes to a stop and rolls on the track); empty alone |
+| ``rear_end_contacts``, ``max_rear_ends_per_race``, ``rear_ends_first_lap`` | contacts in which this car hit the other from behind: total, most in one race, in the first lap of each race |
 | ``best_lap_s``, ``raceline_lap_s``, ``lap_ratio`` | best lap, the racing line's lap-time estimate, their ratio |
 | ``end_reasons`` | the races' end reasons for this car (``/``-separated, distinct) |
 | ``passed``, ``failed`` | the row's verdict against its target (``None``: no target) and what failed |
+| ``replay`` | the ``mjrace race`` command of the row's worst race (not finished first, then most contacts), to look at it with ``--plot`` |
 """
 
 from __future__ import annotations
@@ -32,8 +34,9 @@ import numpy as np
 ROW_KEYS = (
     "track", "track_class", "mode", "entry", "car", "agent", "races", "finished",
     "laps_completed", "laps_driven", "wall_contacts", "max_wall_per_lap", "wall_per_lap",
-    "rear_end_contacts", "max_rear_ends_per_race", "best_lap_s", "raceline_lap_s", "lap_ratio",
-    "end_reasons", "passed", "failed",
+    "wall_after_other_finished", "rear_end_contacts", "max_rear_ends_per_race",
+    "rear_ends_first_lap", "best_lap_s", "raceline_lap_s", "lap_ratio",
+    "end_reasons", "passed", "failed", "replay",
 )
 FINISHED = "race_finished"
 
@@ -54,6 +57,29 @@ def _check(row: dict[str, Any], target) -> list[str]:
     return failed
 
 
+def replay_command(rec: dict[str, Any], scale: float = 1.0) -> str:
+    """The ``mjrace race`` command that runs the race ``rec`` again (with the default time
+    limit)."""
+    parts = ["mjrace race", "--track", rec.get("track_arg", rec["track"])]
+    if scale != 1.0:
+        parts += ["--scale", f"{scale:g}"]
+    parts += ["--car", rec.get("car", "h2h"), "--agents", ",".join(rec["agents"]),
+              "--laps", str(rec["laps"]), "--seed", str(rec["seed"])]
+    if rec.get("start_side"):
+        parts += ["--start-side", rec["start_side"]]
+    return " ".join(parts)
+
+
+def _worst(recs: list[dict], car: int) -> dict:
+    def badness(r: dict) -> tuple:
+        if "error" in r:
+            return (2, 0)
+        c = r["cars"][car]
+        return (int(c["end_reason"] != FINISHED),
+                c["wall_collisions"] + c["opponent_collisions_from_behind"])
+    return max(recs, key=badness)
+
+
 def _row(track, mode: str, agents: list[str], car: int, recs: list[dict], target) -> dict[str, Any]:
     cars = [r["cars"][car] for r in recs if "error" not in r]
     errors = [r["error"] for r in recs if "error" in r]
@@ -65,6 +91,7 @@ def _row(track, mode: str, agents: list[str], car: int, recs: list[dict], target
     best = min(bests) if bests else None
     wall = sum(c["wall_collisions"] for c in cars)
     rear = [c["opponent_collisions_from_behind"] for c in cars]
+    after = [c.get("wall_contacts_after_other_finished") for c in cars]
     row: dict[str, Any] = {
         "track": track.name, "track_class": track.track_class, "mode": mode,
         "entry": " vs ".join(agents), "car": car, "agent": agents[car], "races": len(recs),
@@ -72,10 +99,13 @@ def _row(track, mode: str, agents: list[str], car: int, recs: list[dict], target
         "laps_completed": sum(c["laps_completed"] for c in cars), "laps_driven": sum(driven),
         "wall_contacts": wall, "max_wall_per_lap": max(per_lap, default=0),
         "wall_per_lap": wall / sum(driven) if sum(driven) else None,
+        "wall_after_other_finished": None if mode == "alone" else sum(a or 0 for a in after),
         "rear_end_contacts": sum(rear), "max_rear_ends_per_race": max(rear, default=0),
+        "rear_ends_first_lap": sum(c.get("rear_ends_per_lap", [0])[0] for c in cars),
         "best_lap_s": best, "raceline_lap_s": raceline,
         "lap_ratio": best / raceline if best is not None and raceline else None,
         "end_reasons": "/".join(reasons), "passed": None, "failed": "",
+        "replay": replay_command(_worst(recs, car), track.scale),
     }
     if errors:
         row["error"] = errors[0]
@@ -103,7 +133,10 @@ def _totals(rows: list[dict], verdicts: dict[str, dict[str, bool | None]]) -> li
             "tracks_with_wall_contact": sum(r["wall_contacts"] > 0 for r in rs),
             "wall_contacts": sum(r["wall_contacts"] for r in rs),
             "wall_per_lap": sum(r["wall_contacts"] for r in rs) / laps if laps else None,
+            "wall_after_other_finished": (None if rs[0]["mode"] == "alone"
+                                          else sum(r["wall_after_other_finished"] for r in rs)),
             "rear_end_contacts": sum(r["rear_end_contacts"] for r in rs),
+            "rear_ends_first_lap": sum(r["rear_ends_first_lap"] for r in rs),
             "median_lap_ratio": float(np.median(ratios)) if ratios else None,
             "max_lap_ratio": max(ratios) if ratios else None,
             "rows_passed": sum(r["passed"] is True for r in rs),
@@ -216,10 +249,11 @@ def format_report(summary: dict[str, Any]) -> str:
         reasons = ", ".join(f"{k} {n}" for k, n in t["other_end_reasons"].items()) or "-"
         tot.append([t["entry"], t["agent"], str(t["tracks"]), passed, str(t["finished"]),
                     f"{t['wall_contacts']} ({t['tracks_with_wall_contact']})",
-                    f(t["wall_per_lap"], "{:.2f}"), str(t["rear_end_contacts"]),
+                    f(t["wall_per_lap"], "{:.2f}"), f(t["wall_after_other_finished"], "{}"),
+                    f"{t['rear_end_contacts']} ({t['rear_ends_first_lap']})",
                     f(t["median_lap_ratio"], "{:.3f}"), f(t["max_lap_ratio"], "{:.3f}"), reasons])
     lines += ["", "Totals per entry and car:", ""]
     lines += _table(["entry", "car", "tracks", "passed", "finished", "wall contacts (tracks)",
-                     "wall / lap", "rear-end", "median lap ratio", "max lap ratio",
+                     "wall / lap", "wall after other finished", "rear-end (lap 1)", "median lap ratio", "max lap ratio",
                      "not finished: reasons"], tot)
     return "\n".join(lines) + "\n"
