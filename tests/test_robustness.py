@@ -265,9 +265,11 @@ def test_cli_run_resumes_without_new_races_and_refuses_other_settings(run, capsy
     assert rc == 0
     before = (out / "races.jsonl").read_text()
     capsys.readouterr()
+    shutil.rmtree(out / "tracks")  # not committed with the results: a rerun writes them again
     assert main([*ARGS, "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert (out / "races.jsonl").read_text() == before
+    assert (out / "tracks" / "gen-ccw-moderate-3000.csv").exists()
     assert "| oval | oval |" in printed and "| gen-ccw-moderate-3000 | ccw-moderate |" in printed
     for change in (["--laps", "2"], ["--seed", "3"], ["--car", "formula"]):
         assert main([*ARGS, *change, "--out", str(out)]) == 2

@@ -291,8 +291,7 @@ def run_robustness(
     planned = schedule(cfg, tracks)
     todo = [r for r in planned if r["id"] not in done]
     by_name = {t.name: t for t in tracks}
-    args = {t.name: t.race_arg(out / "tracks") for t in tracks
-            if any(r["track"] == t.name for r in todo)}
+    args = {t.name: t.race_arg(out / "tracks") for t in tracks}  # writes missing generated ones
     jobs = [(RaceSetup(track=args[r["track"]], scale=by_name[r["track"]].scale, car=cfg.car,
                        agents=tuple(r["agents"]), laps=r["laps"], seed=r["seed"],
                        start_side=r["start_side"], time_limit_factor=cfg.time_limit_factor,
