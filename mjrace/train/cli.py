@@ -116,8 +116,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.select_races < 1 or args.tournament_races < 1 or args.laps < 1:
         raise ConfigError("--select-races, --tournament-races and --laps must be >= 1")
     if args.tournament:
-        from mjrace.task import assets  # lazy: start-up time
         from mjrace.eval.cli import _check_agents
+        from mjrace.task import assets  # lazy: start-up time
 
         _check_agents(args.tournament_agents)
         for tr in args.tournament_tracks:
