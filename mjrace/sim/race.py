@@ -74,9 +74,14 @@ class RaceConfig:
         end_on_wall_collision: end a car's episode at its first wall collision.
         finish_all: after the winner finishes, keep racing until every car finishes (otherwise the
             race ends with the winner).
-        finished_stop_speed_mps: a car whose race is over brakes until its forward speed is below
-            this, then rolls with no input (``RaceCore``: a brake held at a standstill would
-            reverse it). Collisions after a car's race is over are not counted for it.
+        finished_keep_driving: a car that has completed its laps keeps being driven by its agent
+            (a lap at race pace) until the race ends. Stopped behind the finish line, on the racing
+            line, it was in the way of the cars still racing: in 250 generated-track races 279 of
+            mcts-lqr's 400 wall contacts came after lqr had finished and braked there.
+        finished_stop_speed_mps: a car whose race is over otherwise (stuck, wrong way, off track,
+            or any end with ``finished_keep_driving`` off) brakes until its forward speed is
+            below this, then rolls with no input (``RaceCore``: a brake held at a standstill
+            would reverse it). Collisions after a car's race is over are not counted for it.
         lane_rule_lanes: lanes per checkpoint for counting illegal lane changes
             (:class:`~mjrace.sim.lane_rule.LaneChangeRule`).
         lane_rule_straight_kappa: |curvature| (1/m) under which a checkpoint counts as on a
@@ -102,6 +107,7 @@ class RaceConfig:
     rear_end_cone_deg: float = 45.0
     end_on_wall_collision: bool = False
     finish_all: bool = True
+    finished_keep_driving: bool = True
     finished_stop_speed_mps: float = 0.5
     lane_rule_lanes: int = 5
     lane_rule_straight_kappa: float = 0.02

@@ -204,11 +204,12 @@ class RaceCore:
         self.n_clipped += int(clipped.sum())
         a = np.clip(a, -1.0, 1.0)
         done_before = [r.done for r in self.race.records]
-        # Cars whose race is over brake to a stop, then roll: braking at a standstill reverses.
-        stop = self.config.race.finished_stop_speed_mps
-        for i, was_done in enumerate(done_before):
-            if was_done:
-                a[i] = (-1.0, 0.0) if self.states[i, 3] > stop else (0.0, 0.0)
+        # A car that finished keeps driving (RaceConfig.finished_keep_driving); one whose race
+        # ended otherwise brakes to a stop, then rolls: braking at a standstill reverses.
+        rcfg = self.config.race
+        for i, (was_done, rec) in enumerate(zip(done_before, self.race.records)):
+            if was_done and not (rcfg.finished_keep_driving and rec.end_reason == EndReason.FINISHED):
+                a[i] = (-1.0, 0.0) if self.states[i, 3] > rcfg.finished_stop_speed_mps else (0.0, 0.0)
         if self._shield(a):
             np.clip(a, -1.0, 1.0, out=a)
         self.world.set_inputs(a, validated=True)
