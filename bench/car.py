@@ -1,13 +1,14 @@
 """Benchmark of the car physics: mj_step rate without and with the tire callback.
 
 Prints JSON: for a two-car world on flat ground and (when the tracks package is present) on the
-``oval`` track: mj_step rate with the callback cleared and with it, their ratio (target >= 0.5:
-the tire model costs no more than MuJoCo's own step), microseconds per ``World.step`` (one
+``oval`` and ``test-0`` tracks, for each tire backend (``WorldOptions.tire_backend``: the
+plain-Python reference and numba): mj_step rate with the callback cleared and with it, their
+ratio (target >= 0.8: the tire model costs at most a quarter of MuJoCo's own step), microseconds per ``World.step`` (one
 control step), the cost of one force evaluation of both cars in scalar ``math`` (shipped) and
 in numpy (rejected alternative), and ``World.car_states``. Each figure is the best of
 ``--repeats`` runs (the machine is shared).
 
-    python bench/car.py [--steps 4000] [--repeats 5] [--car h2h]
+    python bench/car.py [--steps 4000] [--repeats 5] [--car h2h] [--backend both]
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import mujoco
 import numpy as np
 
 from mjrace.mjutil import suspended
-from mjrace.sim.world import World
+from mjrace.sim.world import World, WorldOptions
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle.dynamics import _body_forces_np
 
@@ -106,19 +107,21 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--car", default="h2h")
+    ap.add_argument("--backend", choices=("python", "numba", "both"), default="both",
+                    help="tire-force backend(s) to measure (WorldOptions.tire_backend)")  # fmt: skip
+    ap.add_argument("--tracks", default="flat,oval,test-0",
+                    help="comma-separated: 'flat' (no track) and track names")  # fmt: skip
     args = ap.parse_args()
-    out: dict = {"car": args.car, "target_ratio": 0.5}
-    with World(None, [args.car, args.car]) as w:
-        out["flat"] = bench_world(w, args.steps, args.repeats)
-    try:
-        from mjrace.tracks.registry import get_track
+    out: dict = {"car": args.car, "target_ratio": 0.8}
+    backends = ("python", "numba") if args.backend == "both" else (args.backend,)
+    from mjrace.tracks.registry import get_track
 
-        track = get_track("oval")
-    except ImportError:
-        track = None
-    if track is not None:
-        with World(track, [args.car, args.car]) as w:
-            out["oval"] = bench_world(w, args.steps, args.repeats)
+    for name in args.tracks.split(","):
+        track = None if name == "flat" else get_track(name)
+        for backend in backends:
+            opts = WorldOptions(tire_backend=backend)
+            with World(track, [args.car, args.car], options=opts) as w:
+                out[f"{name}/{backend}"] = bench_world(w, args.steps, args.repeats)
     print(json.dumps(out, indent=2))
 
 

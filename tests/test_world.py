@@ -12,6 +12,7 @@ import pytest
 from mjrace import World
 from mjrace.errors import ConfigError
 from mjrace.mjutil import compile_spec
+from mjrace.sim.world import WorldOptions
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle import load_car
 from mjrace.vehicle.car_mjcf import LidarLayout
@@ -187,13 +188,14 @@ def test_closed_world_gets_no_forces_and_no_stale_dispatch() -> None:
 
 
 def test_callback_cleared_around_compiles() -> None:
-    with World(None, ["h2h"]):
-        assert mujoco.get_mjcb_control() is cb._dispatch
+    # the Python dispatcher: MuJoCo cannot compile while it is set (the native one it can)
+    with World(None, ["h2h"], options=WorldOptions(tire_backend="python")):
+        assert mujoco.get_mjcb_control() is cb.dispatcher() is cb._dispatch
         spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
         with pytest.raises(Exception):  # noqa: B017 - MuJoCo's own failure mode, documented
             spec.compile()
         model = compile_spec(spec)
-        assert model.ngeom == 1 and mujoco.get_mjcb_control() is cb._dispatch
+        assert model.ngeom == 1 and mujoco.get_mjcb_control() is cb.dispatcher() is not None
         other = mujoco.MjData(model)
         mujoco.mj_step(model, other)  # unregistered data: the dispatcher leaves it alone
 
@@ -268,7 +270,7 @@ def test_callback_uninstalled_when_last_world_closes() -> None:
     gc.collect()
     before = cb.registered_count()  # worlds other tests of this process still hold
     w = World(None, ["h2h"])
-    assert mujoco.get_mjcb_control() is cb._dispatch
+    assert mujoco.get_mjcb_control() is cb.dispatcher() is not None
     assert cb.registered_count() == before + 1
     w.close()
     assert cb.registered_count() == before

@@ -64,6 +64,15 @@ class WorldOptions:
     """Default spacing of cars at reset, in car widths (side by side)."""
     visual_wheels: bool = True
     """Spin and steer the wheel geoms each control step (rendering only; ~10 us)."""
+    tire_backend: str = "auto"
+    """Who computes the tire forces inside ``mj_step``: ``"numba"`` (native code compiled from
+    the same Python, :mod:`mjrace.vehicle.native_tire`), ``"python"`` (the plain-Python
+    reference, :class:`~mjrace.vehicle.callback.TireForces`) or ``"auto"``: the environment
+    variable ``MJRACE_TIRE_BACKEND`` when set, else numba when it imports. Both give the same
+    forces to the last bit (tests/test_native_tire.py)."""
+
+    def __post_init__(self) -> None:
+        cb.resolve_backend(self.tire_backend)  # unknown name, or numba missing: ConfigError
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -131,7 +140,7 @@ class World:
         self._cb_key = cb.register(self._forces, self.model)
         self._finalizer = cb.finalizer(self, self._cb_key, self._forces)
         #: other MjData given this world's tire forces (:meth:`attach`), by ``id()``
-        self._attached: dict[int, tuple[cb.TireForces, weakref.finalize]] = {}
+        self._attached: dict[int, tuple[cb.AnyTireForces, weakref.finalize]] = {}
         self.last_actions = np.zeros((self.n_cars, 2))
         self.diverged = False
         self.diverge_reason = ""
@@ -262,9 +271,9 @@ class World:
         self._wheel_buf = np.zeros((self._wheel_ids_flat.size, 4))
         self._wheel_angle_list = [0.0] * self.n_cars
 
-    def _tire_forces(self, data: mujoco.MjData) -> cb.TireForces:
-        return cb.TireForces(
-            data, self.car_body_ids.tolist(), self._dadr.tolist(),
+    def _tire_forces(self, data: mujoco.MjData) -> cb.AnyTireForces:
+        return cb.make_tire_forces(
+            self.options.tire_backend, data, self.car_body_ids.tolist(), self._dadr.tolist(),
             [model_coeffs(p, self._t_s) for p in self.cars], self.ctrl_adr.tolist(),
             self._delta_max.tolist(),
         )  # fmt: skip

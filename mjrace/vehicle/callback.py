@@ -18,11 +18,18 @@ Speed: the forces are computed in scalar :mod:`math` on Python floats, read from
 to MjData's memory with precompiled :class:`struct.Struct` (body axes from ``xmat``); the
 generalized forces of all cars are written into ``qfrc_applied`` in one ``pack_into``. numpy on these 3-element problems costs several times
 more (measured in ``bench/car.py`` and docs/vehicle.md).
+
+Backends: :class:`TireForces` is the plain-Python reference. :class:`NativeTireForces` computes
+the same forces in native code (:mod:`mjrace.vehicle.native_tire`, numba): while one is
+registered the process-global callback is a C function pointer that finds the data in a native
+table, and data registered with the Python backend (or the warning for a foreign ``MjData``) are
+served from there through a ctypes fallback. :func:`resolve_backend` picks the backend by name.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import struct
 import warnings
 import weakref
@@ -30,18 +37,29 @@ from collections.abc import Sequence
 
 import mujoco
 
+from mjrace.errors import ConfigError
+from mjrace.vehicle import native_tire
 from mjrace.vehicle.car_mjcf import CTRL_RANGE
 from mjrace.vehicle.dynamics import Coeffs, body_forces
 
 _CTRL_LO, _CTRL_HI = CTRL_RANGE
 
-#: Registered force models by ``id()`` of their ``MjData``.
+#: Registered Python force models by ``id()`` of their ``MjData`` (and by its address, for
+#: the native dispatcher's fallback).
 _REGISTRY: dict[int, TireForces] = {}
-#: ``id()`` of the model of each registered data (by data key), and how many data each model
+_BY_ADDR: dict[int, TireForces] = {}
+#: Registered native force models by ``id()`` of their ``MjData``.
+_NATIVE: dict[int, NativeTireForces] = {}
+#: address of the model of each registered data (by data key), and how many data each model
 #: has registered: stepping such a model with another ``MjData`` warns, once per model.
 _MODEL_OF: dict[int, int] = {}
 _MODELS: dict[int, int] = {}
 _WARNED: set[int] = set()
+
+BACKENDS = ("python", "numba")
+"""Tire-force backends: the plain-Python reference and its numba-compiled twin."""
+#: Environment variable that picks the backend of ``"auto"`` (``python`` or ``numba``).
+BACKEND_ENV = "MJRACE_TIRE_BACKEND"
 
 
 class TireForces:
@@ -157,6 +175,92 @@ def _clamp(x: float) -> float:
     return _CTRL_HI if x > _CTRL_HI else (_CTRL_LO if x < _CTRL_LO else x)
 
 
+class NativeTireForces:
+    """The forces of :class:`TireForces`, computed by native code inside ``mj_step``.
+
+    Same constructor and attributes as :class:`TireForces` (it keeps one as its reference:
+    :attr:`reference`); calling it runs the Python reference. Setting :attr:`coeffs` updates
+    the native table at once (no recompile)."""
+
+    __slots__ = ("reference", "ints", "prm", "__weakref__")
+
+    def __init__(
+        self,
+        data: mujoco.MjData,
+        body_ids: Sequence[int],
+        dof_adr: Sequence[int],
+        coeffs: Sequence[Coeffs],
+        ctrl_adr: Sequence[int],
+        delta_max: Sequence[float],
+    ) -> None:
+        if not native_tire.AVAILABLE:
+            raise ConfigError("the numba tire backend needs numba (pip install numba)")
+        self.reference = TireForces(data, body_ids, dof_adr, coeffs, ctrl_adr, delta_max)
+        r = self.reference
+        self.ints, self.prm = native_tire.car_blocks(
+            r.body_ids, r.dof_adr, r.ctrl_adr, r.coeffs, r.delta_max
+        )
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self.reference.data
+
+    @property
+    def body_ids(self) -> list[int]:
+        return self.reference.body_ids
+
+    @property
+    def dof_adr(self) -> list[int]:
+        return self.reference.dof_adr
+
+    @property
+    def ctrl_adr(self) -> list[int]:
+        return self.reference.ctrl_adr
+
+    @property
+    def delta_max(self) -> list[float]:
+        return self.reference.delta_max
+
+    @property
+    def coeffs(self) -> list[Coeffs]:
+        return self.reference.coeffs
+
+    @coeffs.setter
+    def coeffs(self, value: Sequence[Coeffs]) -> None:
+        native_tire.set_coeffs(self.prm, list(value), self.reference.delta_max)
+        self.reference.coeffs = list(value)
+
+    @property
+    def inputs(self) -> list[tuple[float, float]]:
+        return self.reference.inputs
+
+    def __call__(self) -> None:
+        self.reference()
+
+
+AnyTireForces = TireForces | NativeTireForces
+
+
+def resolve_backend(name: str = "auto") -> str:
+    """``"python"`` or ``"numba"`` for ``name``; ``"auto"`` is :data:`BACKEND_ENV` when set, else
+    numba when it imports, else python."""
+    if name == "auto":
+        name = os.environ.get(BACKEND_ENV, "") or ("numba" if native_tire.AVAILABLE else "python")
+    if name not in BACKENDS:
+        raise ConfigError(f"unknown tire backend {name!r}; valid: 'auto', "
+                          + ", ".join(repr(b) for b in BACKENDS))  # fmt: skip
+    if name == "numba" and not native_tire.AVAILABLE:
+        raise ConfigError("tire backend 'numba' needs numba, which does not import here "
+                          "(pip install numba, or use tire_backend='python')")  # fmt: skip
+    return name
+
+
+def make_tire_forces(backend: str, *args, **kwargs) -> AnyTireForces:  # type: ignore[no-untyped-def]
+    """:class:`TireForces` or :class:`NativeTireForces` by :func:`resolve_backend` name."""
+    cls = NativeTireForces if resolve_backend(backend) == "numba" else TireForces
+    return cls(*args, **kwargs)
+
+
 class UnregisteredDataWarning(RuntimeWarning):
     """A World's model was stepped with an ``MjData`` that is not the World's own: MuJoCo runs
     it, but the cars get no tire forces (no horizontal force at all)."""
@@ -166,8 +270,13 @@ def _dispatch(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     forces = _REGISTRY.get(id(data))
     if forces is not None and forces.data is data:
         forces()
-    elif id(model) in _MODELS and id(model) not in _WARNED:
-        _WARNED.add(id(model))
+    else:
+        _missed(model._address)
+
+
+def _missed(model_addr: int) -> None:
+    if model_addr in _MODELS and model_addr not in _WARNED:
+        _WARNED.add(model_addr)
         warnings.warn(
             "mjrace: a World's model is being stepped with an MjData that is not world.data, so "
             "its cars get no tire forces; step world.data (pass it to mujoco.rollout or "
@@ -176,12 +285,40 @@ def _dispatch(model: mujoco.MjModel, data: mujoco.MjData) -> None:
         )  # fmt: skip
 
 
+def _native_fallback(model_addr: int, data_addr: int) -> None:
+    """What the native dispatcher calls for a data not in its table."""
+    forces = _BY_ADDR.get(data_addr)
+    if forces is not None:
+        forces()
+    else:
+        _missed(model_addr)
+
+
+_TABLE: native_tire.NativeTable | None = None
+
+
+def _table() -> native_tire.NativeTable:
+    global _TABLE
+    if _TABLE is None:
+        _TABLE = native_tire.NativeTable(_native_fallback)
+    return _TABLE
+
+
+def dispatcher() -> object | None:
+    """The callback mjrace installs now: the native dispatcher while a :class:`NativeTireForces`
+    is registered, else :func:`_dispatch` while a :class:`TireForces` is, else None."""
+    if _NATIVE:
+        return _table().callback()
+    return _dispatch if _REGISTRY else None
+
+
 def _install() -> None:
-    if mujoco.get_mjcb_control() is not _dispatch:
-        mujoco.set_mjcb_control(_dispatch)
+    want = dispatcher()
+    if mujoco.get_mjcb_control() is not want:
+        mujoco.set_mjcb_control(want)
 
 
-def register(forces: TireForces, model: mujoco.MjModel | None = None) -> int:
+def register(forces: AnyTireForces, model: mujoco.MjModel | None = None) -> int:
     """Dispatch mj_step calls on ``forces.data`` to ``forces``; returns the key for
     :func:`unregister`. With ``model`` (the data's model), stepping that model with any other
     ``MjData`` warns once (:class:`UnregisteredDataWarning`)."""
@@ -189,31 +326,44 @@ def register(forces: TireForces, model: mujoco.MjModel | None = None) -> int:
     # and ``forces`` holds it, so the id cannot be reused while registered (cheaper than
     # reading ``_address``).
     key = id(forces.data)
-    _REGISTRY[key] = forces
+    unregister(key)  # one backend per data
+    if isinstance(forces, NativeTireForces):
+        _table().add(forces.data, forces.ints, forces.prm, forces)
+        _NATIVE[key] = forces
+    else:
+        _REGISTRY[key] = forces
+        _BY_ADDR[forces.data._address] = forces
     if model is not None:
-        _MODEL_OF[key] = id(model)
-        _MODELS[id(model)] = _MODELS.get(id(model), 0) + 1
+        _MODEL_OF[key] = model._address
+        _MODELS[model._address] = _MODELS.get(model._address, 0) + 1
     _install()
     return key
 
 
-def unregister(key: int, forces: TireForces | None = None) -> None:
+def unregister(key: int, forces: AnyTireForces | None = None) -> None:
     """Stop dispatching ``key`` (only if it still maps to ``forces`` when given)."""
-    current = _REGISTRY.get(key)
+    current: AnyTireForces | None = _REGISTRY.get(key) or _NATIVE.get(key)
     if current is not None and (forces is None or current is forces):
-        del _REGISTRY[key]
+        if isinstance(current, NativeTireForces):
+            del _NATIVE[key]
+            _table().remove(current.data._address)
+        else:
+            del _REGISTRY[key]
+            _BY_ADDR.pop(current.data._address, None)
         model = _MODEL_OF.pop(key, None)
         if model is not None:
             _MODELS[model] -= 1
             if not _MODELS[model]:
                 del _MODELS[model]
                 _WARNED.discard(model)
-    if not _REGISTRY and mujoco.get_mjcb_control() is _dispatch:
-        # No world left: clear the process-global callback so that plain compiles work again.
-        mujoco.set_mjcb_control(None)
+    installed = mujoco.get_mjcb_control()
+    if installed is _dispatch or (_TABLE is not None and installed is _TABLE._callback):
+        # Switch to the dispatcher still needed; none when no world is left, so that plain
+        # compiles work again.
+        _install()
 
 
-def finalizer(owner: object, key: int, forces: TireForces) -> weakref.finalize:
+def finalizer(owner: object, key: int, forces: AnyTireForces) -> weakref.finalize:
     """Unregister ``forces`` when ``owner`` is garbage collected (or the finalizer is called)."""
     ref = weakref.ref(forces)
 
@@ -226,4 +376,4 @@ def finalizer(owner: object, key: int, forces: TireForces) -> weakref.finalize:
 
 def registered_count() -> int:
     """How many MjData have tire forces registered (for leak tests)."""
-    return len(_REGISTRY)
+    return len(_REGISTRY) + len(_NATIVE)

@@ -1,0 +1,136 @@
+"""The tire callback as native code: numba compiles :func:`~mjrace.vehicle.dynamics.body_forces`
+(the very same Python source) and a dispatcher that MuJoCo calls as a C function pointer.
+
+``mujoco.set_mjcb_control`` accepts a ctypes function pointer and then calls it directly, with
+no Python in between. The dispatcher receives the raw ``mjData*`` being stepped and looks it up
+in a table of the registered data (:class:`NativeTable`): per entry the data's address, the
+addresses of its ``xmat``, ``qvel``, ``ctrl`` and ``qfrc_applied`` arrays, the number of cars and
+two small per-entry arrays (the cars' xmat/dof/ctrl offsets, and their coefficient tuples with
+the steering limit). A data that is not in the table goes to a Python fallback (a ctypes
+callback): the plain-Python :class:`~mjrace.vehicle.callback.TireForces` registered with the
+``python`` backend, or the warning for a World's model stepped with a foreign ``MjData``.
+
+The table lives behind a fixed block of memory (``NativeTable.head``: entry count, table
+address) whose
+address is compiled into the dispatcher, so that registering, unregistering and growing the
+table need no recompile. The kernel is compiled with ``cache=True`` (numba's on-disk cache);
+the dispatcher itself is compiled once per process (about 0.8 s) on the first native
+registration.
+
+Floating point: numba calls the same libm functions as CPython's :mod:`math` and does not fuse
+or reorder operations (no ``fastmath``), so the forces agree bit for bit with the Python
+reference (tests/test_native_tire.py).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+from collections.abc import Callable
+
+import numpy as np
+
+from mjrace.vehicle.dynamics import COEFF_NAMES
+
+AVAILABLE = importlib.util.find_spec("numba") is not None
+"""Whether the native backend can be used in this process (numba is installed; it is imported
+only when the first native callback is compiled, so that importing mjrace stays quick)."""
+
+#: Columns of a table row: data address, addresses of xmat, qvel, ctrl, qfrc_applied, number
+#: of cars, addresses of the per-car int block and of the per-car float block.
+ROW = 8
+#: Per-car int block columns: start of the body's 9 xmat entries, first dof, first control.
+CAR_INTS = 3
+#: Per-car float block columns: the coefficient tuple of :func:`body_forces`, then delta_max.
+CAR_FLOATS = len(COEFF_NAMES) + 1
+#: Initial number of table rows (the table doubles when full).
+INITIAL_CAPACITY = 16
+
+_N_COEFFS = len(COEFF_NAMES)
+
+
+class NativeTable:
+    """The registered data of the native dispatcher (one per process, made by :mod:`mjrace.vehicle.callback`)."""
+
+    def __init__(self, fallback: Callable[[int, int], None]) -> None:
+        #: [entry count, table address]: the one fixed address the dispatcher is compiled with
+        self.head = np.zeros(2, dtype=np.int64)
+        self._tables: list[np.ndarray] = []  # every table ever used (never freed: see _grow)
+        self._rows: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}  # by data address
+        self._grow(INITIAL_CAPACITY)
+        self._fallback_py = fallback
+        self._fallback_c = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self._miss)
+        self._callback: object | None = None
+
+    def _miss(self, model_addr: int | None, data_addr: int | None) -> None:
+        self._fallback_py(model_addr or 0, data_addr or 0)
+
+    def _grow(self, capacity: int) -> None:
+        new = np.zeros((capacity, ROW), dtype=np.int64)
+        if self._tables:
+            old = self._tables[-1]
+            new[: len(old)] = old
+        # the old table stays alive: a dispatcher running in another thread (mujoco.rollout)
+        # may still read it
+        self._tables.append(new)
+        self.head[1] = new.ctypes.data
+
+    @property
+    def table(self) -> np.ndarray:
+        return self._tables[-1]
+
+    def __len__(self) -> int:
+        return int(self.head[0])
+
+    def callback(self) -> object:
+        """The ctypes function pointer to install with ``mujoco.set_mjcb_control``."""
+        if self._callback is None:
+            # numba is imported (and the dispatcher compiled) only now: start-up time
+            from mjrace.vehicle import _tire_jit
+
+            self._callback = _tire_jit.compile_dispatcher(self.head.ctypes.data, self._fallback_c)
+        return self._callback
+
+    def add(self, data, ints: np.ndarray, prm: np.ndarray, owner: object) -> None:  # type: ignore[no-untyped-def]
+        """Dispatch steps of ``data`` to the kernel with these per-car blocks (kept alive here)."""
+        addr = int(data._address)
+        self.remove(addr)
+        n = len(self)
+        if n == len(self.table):
+            self._grow(2 * n)
+        self.table[n] = (
+            addr, data.xmat.ctypes.data, data.qvel.ctypes.data, data.ctrl.ctypes.data,
+            data.qfrc_applied.ctypes.data, ints.shape[0], ints.ctypes.data, prm.ctypes.data,
+        )  # fmt: skip
+        self._rows[addr] = (ints, prm, owner)
+        self.head[0] = n + 1
+
+    def remove(self, addr: int) -> None:
+        """Stop dispatching the data at ``addr`` (no-op when absent)."""
+        if addr not in self._rows:
+            return
+        tab, n = self.table, len(self)
+        j = int(np.flatnonzero(tab[:n, 0] == addr)[0])
+        tab[j] = tab[n - 1]  # move the last row into the hole, then shrink
+        tab[n - 1] = 0
+        self.head[0] = n - 1
+        del self._rows[addr]
+
+
+def car_blocks(xmat_rows: list[int], dof_adr: list[int], ctrl_adr: list[int],
+               coeffs: list[tuple[float, ...]], delta_max: list[float]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The per-car int and float blocks of one table entry."""
+    ints = np.array([(9 * b, a, u) for b, a, u in zip(xmat_rows, dof_adr, ctrl_adr)],
+                    dtype=np.int64).reshape(-1, CAR_INTS)  # fmt: skip
+    prm = np.zeros((len(ints), CAR_FLOATS))
+    set_coeffs(prm, coeffs, delta_max)
+    return ints, prm
+
+
+def set_coeffs(prm: np.ndarray, coeffs: list[tuple[float, ...]], delta_max: list[float]) -> None:
+    """Write each car's coefficient tuple and steering limit into its row of ``prm``."""
+    for i, (c, dm) in enumerate(zip(coeffs, delta_max)):
+        if len(c) != _N_COEFFS:
+            raise ValueError(f"coefficient tuple of {len(c)} entries, expected {_N_COEFFS}")
+        prm[i, :_N_COEFFS] = c
+        prm[i, _N_COEFFS] = dm
