@@ -114,3 +114,42 @@ def test_reward_rays_and_front_cone() -> None:
         LidarConfig(range_m=0.0)
     with pytest.raises(ConfigError, match="noise_std_m"):
         LidarConfig(noise_std_m=-1.0)
+
+
+def test_ray_count_and_fov_are_env_options() -> None:
+    import gymnasium as gym
+
+    import mjrace  # noqa: F401 - registers the envs
+    from mjrace.task.observation import OBS_FIELDS
+
+    env = gym.make("mjrace/HeadToHead-v0", track="oval", opponent=None, lidar={"n_rays": 1080})
+    u = env.unwrapped
+    assert env.observation_space.shape == (len(OBS_FIELDS) + 1080,)
+    assert u.obs_fields[-1] == "lidar_1079" and u.core.lidar.n_rays == 1080
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == env.observation_space.shape
+    obs, *_ = env.step(np.array([0.5, 0.0], dtype=np.float32))
+    assert env.observation_space.contains(obs)
+    lidar = u.core.lidar
+    assert lidar.angles[0] == pytest.approx(math.pi / 2) and lidar.angles[-1] == pytest.approx(-math.pi / 2)
+    assert np.all(np.diff(lidar.angles) < 0)  # leftmost first
+    # on the oval a car sees the walls on both sides; the 1080-ray scan agrees with mj_ray
+    ranges, _ = _ray_by_ray(u.core.world, lidar)
+    assert np.array_equal(lidar.ranges, ranges) and (lidar.hits == HIT_WALL).sum() > 500
+    assert lidar.reward_rays.size == 9 and lidar.reward_rays[-1] == 1079
+    env.close()
+    narrow = gym.make("mjrace/TimeTrial-v0", track="oval", lidar={"n_rays": 5, "fov_deg": 90.0})
+    ang = narrow.unwrapped.core.lidar.angles
+    assert np.allclose(ang, np.radians([45, 22.5, 0, -22.5, -45]))
+    assert narrow.observation_space.shape == (len(OBS_FIELDS) + 5,)
+    narrow.close()
+
+
+def test_ray_count_errors() -> None:
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ConfigError, match="n_rays must be a positive integer"):
+            LidarConfig(n_rays=bad)
+    with pytest.raises(ConfigError, match="fov_deg"):
+        LidarConfig(fov_deg=400.0)
+    with World(None, ["h2h"]) as w, pytest.raises(ConfigError, match="LidarLayout\\(n_rays=64\\)"):
+        Lidar(w, LidarConfig(n_rays=64))

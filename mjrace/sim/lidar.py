@@ -27,9 +27,14 @@ HIT_OPPONENT = 2
 
 @dataclass(frozen=True)
 class LidarConfig:
-    """Lidar range, noise and the ray subsets used by the reward.
+    """The lidar: number of rays, field of view, range, noise and the reward's ray subsets.
 
     Attributes:
+        n_rays: rays per car, fanned evenly over ``fov_deg`` from the car's left to its right
+            (ray 0 leftmost). The observation has one entry per ray, so its size follows
+            (``gym.make("mjrace/HeadToHead-v0", lidar={"n_rays": 1080})``). The paper uses 32.
+        fov_deg: angular span in degrees from the leftmost to the rightmost ray (180: from the
+            extreme left to the extreme right, as in the paper; up to 360).
         range_m: maximum range; rays that hit nothing closer report this distance.
         noise_std_m: standard deviation of Gaussian range noise (0: exact). Noisy ranges are
             clipped to ``[0, range_m]``; the hit class is not affected.
@@ -40,6 +45,8 @@ class LidarConfig:
             carry the extra opponent penalty (the paper's set phi).
     """
 
+    n_rays: int = 32
+    fov_deg: float = 180.0
     range_m: float = 20.0
     noise_std_m: float = 0.0
     n_reward_rays: int = 9
@@ -47,6 +54,10 @@ class LidarConfig:
     front_cone_deg: float = 30.0
 
     def __post_init__(self) -> None:
+        if isinstance(self.n_rays, bool) or int(self.n_rays) != self.n_rays or self.n_rays < 1:
+            raise ConfigError(f"LidarConfig.n_rays must be a positive integer, got {self.n_rays!r}")
+        if not (0.0 <= self.fov_deg <= 360.0):
+            raise ConfigError(f"LidarConfig.fov_deg must be in [0, 360], got {self.fov_deg!r}")
         if self.range_m <= 0:
             raise ConfigError(f"LidarConfig.range_m must be positive, got {self.range_m}")
         if self.noise_std_m < 0:
@@ -75,6 +86,12 @@ class Lidar:
         self._data = world.data
         self.site_ids = np.asarray(world.lidar_site_ids, dtype=int)
         self.n_cars, self.n_rays = self.site_ids.shape
+        if self.n_rays != self.config.n_rays:
+            raise ConfigError(
+                f"LidarConfig.n_rays is {self.config.n_rays} but the world's cars carry "
+                f"{self.n_rays} lidar sites: build the World with "
+                f"lidar=LidarLayout(n_rays={self.config.n_rays}) (RaceCore does)"
+            )
         self._bodies = np.asarray(world.car_body_ids, dtype=int)
         self._geomgroup = ray_geomgroup()
         # hit class by geom id, with one extra last entry so that geom id -1 (no hit) reads NONE

@@ -42,6 +42,7 @@ from mjrace.task import assets as env_assets
 from mjrace.task.config import EnvConfig
 from mjrace.task.observation import OBS_FIELDS, Observer
 from mjrace.task.reward import TERMS, checkpoint_distance, reward_terms
+from mjrace.vehicle.car_mjcf import LidarLayout
 
 
 @dataclass
@@ -78,6 +79,7 @@ class RaceCore:
             physics_dt=config.physics_dt,
             control_dt=config.control_dt,
             t_s=config.t_s,
+            lidar=LidarLayout(n_rays=config.lidar.n_rays, fov=math.radians(config.lidar.fov_deg)),
         )
         self.model = self.world.model
         self.data = self.world.data
