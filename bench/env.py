@@ -13,7 +13,7 @@ callback cleared (the copy of the state is timed apart and subtracted). Driving 
 walls and each other like the env's do; an idle model (cars parked at their spawn points, the
 ``idle`` figures) steps about twice as fast and would flatter nothing but the ratio.
 
-    python bench/env.py [--steps 3000] [--track test-0]
+    python bench/env.py [--steps 3000] [--track test-0] [--rays 32] [--tire-backend auto]
 """
 
 from __future__ import annotations
@@ -36,7 +36,14 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--track", default="test-0")
     ap.add_argument("--repeats", type=int, default=3, help="best of this many timing runs")
+    ap.add_argument("--rays", type=int, default=32, help="lidar rays per car (lidar.n_rays)")
+    ap.add_argument("--tire-backend", default="auto", choices=("auto", "python", "numba"),
+                    help="WorldOptions.tire_backend, through MJRACE_TIRE_BACKEND")  # fmt: skip
     args = ap.parse_args()
+    if args.tire_backend != "auto":
+        import os
+
+        os.environ["MJRACE_TIRE_BACKEND"] = args.tire_backend
 
     import gymnasium as gym
 
@@ -45,7 +52,8 @@ def main() -> None:
 
     rss0 = _rss_mb()
     # Constant-action opponent: measures the environment, not the opponent's controller.
-    env = gym.make("mjrace/HeadToHead-v0", track=args.track, opponent=lambda ob: np.array([0.6, 0.0]))
+    env = gym.make("mjrace/HeadToHead-v0", track=args.track, opponent=lambda ob: np.array([0.6, 0.0]),
+                   lidar={"n_rays": args.rays})  # fmt: skip
     u = env.unwrapped
     core = u.core
     world = core.world
@@ -130,6 +138,7 @@ def main() -> None:
         "track": args.track,
         "n_cars": core.n_cars,
         "n_rays": core.n_rays,
+        "tire_backend": type(world._forces).__name__,
         "control_dt_s": world.control_dt,
         "physics_dt_s": world.physics_dt,
         "substeps": world.n_substeps,
