@@ -125,3 +125,31 @@ def test_backend_names_and_env_variable(monkeypatch) -> None:
         World(None, ["h2h"])
     monkeypatch.delenv(cb.BACKEND_ENV)
     assert cb.resolve_backend("auto") == "numba"
+
+
+def _run(code: str, backend: str) -> str:
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, cb.BACKEND_ENV: backend}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120, check=True)  # fmt: skip
+    return out.stdout.strip()
+
+
+def test_python_backend_never_imports_numba_and_prepare_compiles_before_fork() -> None:
+    code = (
+        "import sys, os\n"
+        "from mjrace import World\n"
+        "from mjrace.vehicle import callback as cb\n"
+        "cb.prepare()\n"
+        "print('numba' in sys.modules, cb._TABLE is not None and cb._TABLE._callback is not None)\n"
+        "pid = os.fork()\n"
+        "if pid == 0:\n"  # the child inherits the compiled dispatcher: no compile, forces apply
+        "    w = World(None, ['h2h']); w.reset(poses=[[0, 0, 0, 2.0]]); w.step([[1.0, 0.0]])\n"
+        "    os._exit(0 if w.car_states()[0, 3] > 2.1 else 3)\n"
+        "print(os.waitpid(pid, 0)[1])\n"
+    )
+    assert _run(code, "python").split() == ["False", "False", "0"]
+    assert _run(code, "numba").split() == ["True", "True", "0"]

@@ -42,6 +42,7 @@ from mjrace.train.callbacks import (
 from mjrace.train.config import MethodConfig, load_method_config
 from mjrace.train.curriculum import CurriculumCallback, Schedule
 from mjrace.train.envs import TrainingEnv
+from mjrace.vehicle import callback as tire_callback
 
 
 def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int, solo: bool = False):
@@ -68,6 +69,10 @@ def make_vec_env(cfg: MethodConfig, t_s: float, seed: int):
     fns = [_make_env(cfg, tracks[i % len(tracks)], t_s, seed + i, solo=i >= n - n_solo) for i in range(n)]
     if cfg.training.vec_env == "subproc" and cfg.training.n_envs > 1:
         method = "fork" if "fork" in mp.get_all_start_methods() else None
+        if method == "fork":
+            # the forked workers inherit the compiled native tire callback and share numba's
+            # memory (docs/vehicle.md, "Backends")
+            tire_callback.prepare()
         venv: SubprocVecEnv | DummyVecEnv = SubprocVecEnv(fns, start_method=method)
     else:
         venv = DummyVecEnv(fns)

@@ -304,6 +304,15 @@ def _table() -> native_tire.NativeTable:
     return _TABLE
 
 
+def prepare(backend: str = "auto") -> None:
+    """Import numba and compile the native dispatcher now when ``backend`` resolves to numba
+    (no-op otherwise). Call it before forking worker processes: they then inherit the compiled
+    dispatcher and share numba's memory with the parent instead of each importing numba
+    (~115 MB of private pages) and compiling (~0.8 s, ~45 MB)."""
+    if resolve_backend(backend) == "numba":
+        _table().callback()
+
+
 def dispatcher() -> object | None:
     """The callback mjrace installs now: the native dispatcher while a :class:`NativeTireForces`
     is registered, else :func:`_dispatch` while a :class:`TireForces` is, else None."""
