@@ -300,7 +300,7 @@ def test_tournament_resumes_after_a_kill_and_a_cut_line(tmp_path, monkeypatch):
     calls.clear()
     s = run_tournament(cfg, tmp_path, progress=False)
     assert calls == [] and s["n_races"] == 4
-    assert set(tournament._done_ids(log)) == {r["id"] for r in schedule(cfg)}
+    assert set(race_runner.read_race_log(log)) == {r["id"] for r in schedule(cfg)}
     # More races per pair: only the new ones are raced.
     s = run_tournament(dataclasses.replace(cfg, races_per_pair=5), tmp_path, progress=False)
     assert [seed for _, seed in calls] == [4] and s["n_races"] == 5
@@ -309,7 +309,7 @@ def test_tournament_resumes_after_a_kill_and_a_cut_line(tmp_path, monkeypatch):
     s = run_tournament(dataclasses.replace(cfg, races_per_pair=2), tmp_path, progress=False)
     assert calls == [] and s["n_races"] == 2 and s["n_races_on_disk_not_scheduled"] == 3
     assert sum(row["races"] for row in s["agents"].values()) == 4  # 2 races x 2 cars
-    assert len(tournament._done_ids(log)) == 5
+    assert len(race_runner.read_race_log(log)) == 5
 
 
 def test_tournament_in_worker_processes_gives_the_same_races(tmp_path):
@@ -318,7 +318,7 @@ def test_tournament_in_worker_processes_gives_the_same_races(tmp_path):
     serial = run_tournament(cfg, tmp_path / "one", progress=False)
     par = run_tournament(dataclasses.replace(cfg, workers=2), tmp_path / "two", progress=False)
     assert par == serial and serial["n_races"] == 2
-    assert tournament._done_ids(tmp_path / "one" / "races.jsonl") == tournament._done_ids(tmp_path / "two" / "races.jsonl")
+    assert race_runner.read_race_log(tmp_path / "one" / "races.jsonl") == race_runner.read_race_log(tmp_path / "two" / "races.jsonl")
 
 
 def test_tournament_refuses_to_resume_other_settings(tmp_path, monkeypatch):

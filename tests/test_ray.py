@@ -22,7 +22,7 @@ from helpers import TINY_SWEEP
 
 from mjrace.cli import main
 from mjrace.errors import MjraceError
-from mjrace.eval import tournament
+from mjrace.eval import race_runner, tournament
 from mjrace.eval.backends import JobFailure, LocalBackend, RayBackend, Resources
 from mjrace.eval.race_runner import RaceSetup, run_race
 from mjrace.eval.tournament import TournamentConfig, run_tournament
@@ -67,8 +67,8 @@ def test_tournament_on_ray_equals_the_local_one(ray_local, tmp_path, capsys):
     local, on_ray = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("local", "ray"))
     assert local["n_races"] == 2 and local["failed_races"] == []
     assert (tmp_path / "ray" / "summary.json").read_bytes() == (tmp_path / "local" / "summary.json").read_bytes()
-    assert (tournament._done_ids(tmp_path / "ray" / "races.jsonl")
-            == tournament._done_ids(tmp_path / "local" / "races.jsonl"))
+    assert (race_runner.read_race_log(tmp_path / "ray" / "races.jsonl")
+            == race_runner.read_race_log(tmp_path / "local" / "races.jsonl"))
     assert set(on_ray["agents"]) == {"lqr", str(pol)}
     digest = hashlib.sha256(pol.read_bytes()).hexdigest()
     assert (Path(tempfile.gettempdir()) / "mjrace-shipped" / digest / "mine.zip").read_bytes() == pol.read_bytes()
@@ -146,7 +146,7 @@ def test_tournament_reports_a_lost_race_and_a_resume_races_it(ray_local, tmp_pat
     assert "Failed races (1;" in (tmp_path / "summary.md").read_text()
     s = run_tournament(cfg, tmp_path, progress=False, backend=RayBackend())
     assert s["n_races"] == 2 and s["failed_races"] == []
-    assert set(tournament._done_ids(tmp_path / "races.jsonl")) == {r["id"] for r in tournament.schedule(cfg)}
+    assert set(race_runner.read_race_log(tmp_path / "races.jsonl")) == {r["id"] for r in tournament.schedule(cfg)}
 
 
 def _kill_after_first_checkpoint(run: Path, killed: list, timeout_s: float = 180.0) -> None:
@@ -262,8 +262,8 @@ def test_selection_and_tournament_of_a_sweep_on_ray_equal_the_local_ones(ray_loc
     assert selection(tmp_path / "ray") == selection(tmp_path / "local") and len(selection(tmp_path / "local")) == 2
     for f in ("ours-seed0/policy_val_best.zip", "tournament/summary.json"):
         assert (tmp_path / "ray" / f).read_bytes() == (tmp_path / "local" / f).read_bytes()
-    assert (tournament._done_ids(tmp_path / "ray" / "tournament" / "races.jsonl")
-            == tournament._done_ids(tmp_path / "local" / "tournament" / "races.jsonl"))
+    assert (race_runner.read_race_log(tmp_path / "ray" / "tournament" / "races.jsonl")
+            == race_runner.read_race_log(tmp_path / "local" / "tournament" / "races.jsonl"))
     run = tmp_path / "ray" / "ours-seed0"
     shutil.rmtree(run / "selection")
     assert main(["select-checkpoint", str(run), "--tracks", "oval", "--opponent", "pure-pursuit", "--races", "1",

@@ -252,3 +252,22 @@ def write_json_atomic(path: str | os.PathLike, data: Any) -> None:
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2))
     os.replace(tmp, p)
+
+
+def read_race_log(path: str | os.PathLike) -> dict[str, dict]:
+    """The records of a resumable ``races.jsonl`` by their ``id``; a line cut by a kill (not
+    JSON) is skipped, so that race runs again."""
+    done: dict[str, dict] = {}
+    p = Path(path)
+    if not p.exists():
+        return done
+    for line in p.read_text().splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        done[rec["id"]] = rec
+    return done

@@ -32,7 +32,13 @@ import numpy as np
 from mjrace.agents import agent_names, is_agent
 from mjrace.errors import ConfigError, MjraceError, UnknownNameError
 from mjrace.eval.parallel import run_jobs
-from mjrace.eval.race_runner import RaceSetup, alternating_side, run_race, write_json_atomic
+from mjrace.eval.race_runner import (
+    RaceSetup,
+    alternating_side,
+    read_race_log,
+    run_race,
+    write_json_atomic,
+)
 from mjrace.eval.robustness_report import format_report, summarize, write_csv
 from mjrace.eval.trace import RaceTrace
 from mjrace.tracks.sets import TrackEntry, track_set
@@ -198,22 +204,6 @@ def race_job(setup: RaceSetup, max_events: int) -> dict[str, Any]:
     return add_contact_details(result, trace.events, max_events)
 
 
-def _read_log(path: Path) -> dict[str, dict]:
-    done: dict[str, dict] = {}
-    if not path.exists():
-        return done
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a kill: that race runs again
-        done[rec["id"]] = rec
-    return done
-
-
 def _check_resume(out: Path, cfg: RobustnessConfig, tracks: list[TrackEntry], n_done: int) -> None:
     """Refuse to add races to a folder whose races were run with other settings or tracks."""
     path = out / "config.json"
@@ -281,7 +271,7 @@ def run_robustness(
         raise ConfigError(f"robustness output {str(out)!r} is not a folder")
     tracks = track_set(cfg.tracks, scale=cfg.scale, generated_seed=cfg.generated_seed)
     log = out / "races.jsonl"
-    done = _read_log(log)
+    done = read_race_log(log)
     _check_resume(out, cfg, tracks, len(done))
     out.mkdir(parents=True, exist_ok=True)
     if log.exists() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):

@@ -28,7 +28,7 @@ import numpy as np
 
 from mjrace.errors import ConfigError
 from mjrace.eval.backends import Backend, FileRef, JobFailure, LocalBackend, Resources
-from mjrace.eval.race_runner import RaceSetup, run_race, write_json_atomic
+from mjrace.eval.race_runner import RaceSetup, read_race_log, run_race, write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -115,22 +115,6 @@ def _race(setup: RaceSetup, files: dict[str, FileRef] | None = None) -> dict[str
     return run_race(setup, progress=False)
 
 
-def _done_ids(path: Path) -> dict[str, dict]:
-    done: dict[str, dict] = {}
-    if not path.exists():
-        return done
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a kill: that race runs again
-        done[rec["id"]] = rec
-    return done
-
-
 def _check_resume(path: Path, cfg: TournamentConfig, done: dict[str, dict]) -> None:
     """Refuse to resume races of a tournament with other laps, car or seed (their ids match)."""
     if not done or not path.exists():
@@ -160,7 +144,7 @@ def run_tournament(
         raise ConfigError(f"tournament output {str(out)!r} is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     log = out / "races.jsonl"
-    done = _done_ids(log)
+    done = read_race_log(log)
     _check_resume(out / "config.json", cfg, done)
     if log.exists() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
         with log.open("a") as f:  # a line cut by a kill: the next record starts on its own line

@@ -6,23 +6,7 @@
 reward terms at each control step. The single-agent and multi-agent environments, the learned
 agents and the race runner are all views on it.
 
-Observation of car *i* (``OBS_FIELDS``; all normalised by :class:`ObservationConfig` scales and
-clipped to ``[-clip, clip]``):
-
-=====  ==============  ==================================================================
-index  name            meaning
-=====  ==============  ==================================================================
-0      vx              body-frame forward speed / v_scale
-1      vy              body-frame lateral speed / vy_scale
-2      omega           yaw rate / omega_scale
-3      e1              signed lateral offset (left +) from the reference line / e_scale
-4      e2              heading error to the reference line / pi
-5      opp_dx          opponent position ahead in the ego frame / opponent_range (clipped)
-6      opp_dy          opponent position to the left in the ego frame / opponent_range
-7      target_de       target lane centre minus the car's lateral position / e_scale
-8      target_v        target speed / v_scale
-9...   lidar_k         ray k range / lidar range (k = 0 is the leftmost ray)
-=====  ==============  ==================================================================
+The observation of each car is the table of :mod:`mjrace.task.observation`.
 """
 
 from __future__ import annotations
