@@ -186,3 +186,29 @@ def test_stale_projection_hint_is_not_used_after_a_switch_of_reference():
     fresh = ReferencePath(track, car, line).errors(state, path=path)
     assert got.s == pytest.approx(fresh.s, abs=1e-6) and got.s == pytest.approx(s_now, abs=0.05)
     assert got.e1 == pytest.approx(fresh.e1, abs=1e-9)
+
+
+def test_car_following_caps_the_speed_behind_a_slower_car_in_the_own_lane():
+    from mjrace.control.speed_control import CarFollowing
+
+    car = load_car("h2h")
+    f = CarFollowing(car, time_headway_s=0.3, gap_lengths=2.0, min_gap_lengths=1.2,
+                     range_lengths=6.0, lateral_widths=1.2)
+    L = float(car.length)
+    me = [0.0, 0.0, 0.0, 15.0, 0.0, 0.0]
+
+    def lead(ahead: float, side: float = 0.0, v: float = 10.0) -> list[float]:
+        return [ahead, side, 0.0, v, 0.0, 0.0]
+
+    assert f.cap(15.0, [me, lead(20 * L)], 0) == 15.0                # far ahead: free
+    assert f.cap(15.0, [me, lead(1.5 * L, side=3.0)], 0) == 15.0     # beside, another lane
+    assert f.cap(15.0, [me, lead(-1.5 * L)], 0) == 15.0              # behind
+    close = f.cap(15.0, [me, lead(1.6 * L)], 0)
+    assert 0.0 < close < 10.0                                        # closing in: below the leader
+    assert f.cap(15.0, [me, lead(1.1 * L)], 0) == 0.0                # too close: stop
+    assert f.cap(15.0, [lead(1.6 * L), me], 1) == close              # any index
+    off = CarFollowing(car, time_headway_s=0.0, gap_lengths=2.0, min_gap_lengths=1.2,
+                       range_lengths=6.0, lateral_widths=1.2)
+    assert off.cap(15.0, [me, lead(1.1 * L)], 0) == 15.0
+    with pytest.raises(ConfigError):
+        CarFollowing(car, 0.3, gap_lengths=1.0, min_gap_lengths=1.2, range_lengths=6.0, lateral_widths=1.2)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjrace.control.agent import Agent, AgentContext, AgentObservation
-from mjrace.control.lqr import LQRAgent
+from mjrace.control.lqr import LQRAgent, LQRConfig
 from mjrace.control.offset_path import (
     OffsetPath,
     OffsetPathConfig,
@@ -79,7 +79,10 @@ class HierarchicalAgent:
         self.config = dataclasses.replace(config or HierarchicalConfig(), **overrides)
         if self.config.low_level not in TRACKERS:
             raise ConfigError(f"unknown low-level tracker {self.config.low_level!r}; valid: {', '.join(TRACKERS)}")
-        self.tracker = TRACKERS[self.config.low_level]()
+        # The plan keeps the car off its rival (the game's collision rule): the tracker follows
+        # the plan's path and speed and does not brake for cars ahead by itself.
+        self.tracker = (LQRAgent(LQRConfig(follow_time_headway_s=0.0)) if self.config.low_level == "lqr"
+                        else TRACKERS[self.config.low_level]())
         self.planner: HighLevelPlanner | None = None
         self._s: np.ndarray | None = None
         self._progress: np.ndarray | None = None

@@ -33,6 +33,7 @@ from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
 from mjrace.control.speed_control import (
+    CarFollowing,
     FrontSlipLimit,
     RearSlipGuard,
     SpeedController,
@@ -81,6 +82,16 @@ class LQRConfig:
             down to ``-rear_slip_brake`` at the peak (:class:`~mjrace.control.speed_control.RearSlipGuard`;
             0 disables it).
         rear_slip_brake: the brake the guard asks for at the rear's peak slip.
+        follow_time_headway_s: behind a car ahead in its own lane, the speed request keeps this
+            much time plus ``follow_gap_lengths`` car lengths to it, falling to 0 at
+            ``follow_min_gap_lengths`` (:class:`~mjrace.control.speed_control.CarFollowing`;
+            0 disables it: the tracker then drives into a car on its reference).
+        follow_gap_lengths: see ``follow_time_headway_s``.
+        follow_min_gap_lengths: see ``follow_time_headway_s``.
+        follow_range_lengths: cars further ahead than this many car lengths (plus the headway)
+            are not followed.
+        follow_lateral_widths: a car ahead is in the own lane when its lateral offset in the own
+            body frame is within this many car widths.
     """
 
     q_e1: float = 1.0
@@ -102,6 +113,11 @@ class LQRConfig:
     slip_limit_min_speed: float = 5.0
     rear_slip_guard: float = 0.85
     rear_slip_brake: float = 0.5
+    follow_time_headway_s: float = 0.3
+    follow_gap_lengths: float = 2.0
+    follow_min_gap_lengths: float = 1.2
+    follow_range_lengths: float = 6.0
+    follow_lateral_widths: float = 1.2
 
     def __post_init__(self) -> None:
         for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
@@ -217,6 +233,9 @@ class LQRAgent:
                                     self.config.tire_t_s)
         self._rear = RearSlipGuard(car, self.config.rear_slip_guard, self.config.rear_slip_brake,
                                    self.config.slip_limit_min_speed, self.config.tire_t_s)
+        c = self.config
+        self._follow = CarFollowing(car, c.follow_time_headway_s, c.follow_gap_lengths,
+                                    c.follow_min_gap_lengths, c.follow_range_lengths, c.follow_lateral_widths)
         self._r_min = float(car.turning_radius)
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
@@ -286,6 +305,7 @@ class LQRAgent:
         delta = d_per_k * err.kappa - float(K @ x)
         delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         steer = delta / float(self.car.delta_max)
-        v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
+        v_ref = self._follow.cap(max(err.v_ref * scfg.speed_factor, scfg.min_speed),
+                                 observation.states, observation.index)
         throttle = self._rear.cap(self.speed.throttle(vx, v_ref), vx, float(st[4]), float(st[5]))
         return clip_action([throttle, steer])
