@@ -264,3 +264,29 @@ def test_world_has_a_skybox_and_renders_a_sky(world):
         r.close()
     top = img[:5].reshape(-1, 3).mean(axis=0)
     assert top[2] > 150 and top[2] > top[0]  # blue sky above the horizon, not black
+
+
+def test_cli_race_trace_writes_every_step_of_every_car(tmp_path):
+    """`mjrace race --trace t.csv`: one row per control step and car, in time order, with the
+    state, the inputs held and the progress; the lap count reaches the race's laps."""
+    import csv
+
+    from mjrace.cli import main
+
+    out = tmp_path / "trace.csv"
+    assert main(["race", "--track", "oval", "--agents", "lqr,pure-pursuit", "--laps", "1",
+                 "--trace", str(out), "--no-progress"]) == 0
+    rows = list(csv.DictReader(out.open()))
+    from mjrace.eval.trace import CSV_COLUMNS
+
+    assert tuple(rows[0].keys()) == CSV_COLUMNS
+    cars = [r for r in rows if r["car"] == "0"]
+    assert len(cars) == len(rows) // 2 and cars[0]["agent"] == "lqr"
+    t = [float(r["t"]) for r in cars]
+    assert t[0] == 0.0 and all(b > a for a, b in zip(t, t[1:]))
+    assert max(int(r["lap"]) for r in cars) == 1
+    prog = [float(r["progress_m"]) for r in cars]
+    assert prog[-1] > 100.0
+    assert any(abs(float(r["steering"])) > 0.01 for r in cars) and float(cars[5]["throttle"]) > 0
+    assert all(abs(float(r["z"])) < 1.0 for r in cars)  # flat track: on the road
+    assert main(["race", "--track", "oval", "--trace", str(tmp_path / "t.txt")]) == 2

@@ -58,6 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, help="write the results as JSON here")
     p.add_argument("--plot", default=None, help="write a PNG of the race here: each car's path "
                    "coloured by speed, collisions and overtakes marked, speeds and lap times")
+    p.add_argument("--trace", default=None, help="write every control step of every car here as "
+                   "CSV: t, car, agent, x, y, z, yaw, vx, vy, omega, throttle, steering, progress_m, "
+                   "s_m, lap")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_race)
 
@@ -183,11 +186,19 @@ def _race(args: argparse.Namespace) -> int:
         if not parent.exists():
             raise MjraceError(f"JSON folder {str(parent)!r} does not exist")
     trace = None
-    if args.plot is not None:
-        from mjrace.eval.race_plot import check_png_path
-        from mjrace.eval.trace import RaceTrace
+    if args.trace is not None:
+        from pathlib import Path
 
-        check_png_path(args.plot)
+        if Path(args.trace).suffix.lower() != ".csv":
+            raise MjraceError(f"trace path {args.trace!r} must end in .csv")
+        if not Path(args.trace).resolve().parent.exists():
+            raise MjraceError(f"trace folder {str(Path(args.trace).parent)!r} does not exist")
+    if args.plot is not None or args.trace is not None:
+        from mjrace.eval.race_plot import check_png_path  # lazy: start-up time
+        from mjrace.eval.trace import RaceTrace  # lazy: start-up time
+
+        if args.plot is not None:
+            check_png_path(args.plot)
         trace = RaceTrace()
     setup = RaceSetup(track=args.track, scale=args.scale, car=args.car, agents=args.agents,
                       laps=args.laps, seed=args.seed, start_side=args.start_side)
@@ -196,11 +207,14 @@ def _race(args: argparse.Namespace) -> int:
     print(format_table(result))
     if args.video:
         print(f"video: {args.video}")
-    if trace is not None:
-        from mjrace.eval.race_plot import plot_race
+    if trace is not None and args.plot is not None:
+        from mjrace.eval.race_plot import plot_race  # lazy: start-up time
 
         plot_race(trace, args.plot)
         print(f"plot: {args.plot}")
+    if trace is not None and args.trace is not None:
+        trace.write_csv(args.trace)
+        print(f"trace: {args.trace}")
     if args.json:
         write_json_atomic(args.json, result)
         print(f"results: {args.json}")

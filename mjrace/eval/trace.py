@@ -21,6 +21,10 @@ from typing import Any
 
 import numpy as np
 
+#: Columns of :meth:`RaceTrace.write_csv`, one row per recorded control step and car.
+CSV_COLUMNS = ("t", "car", "agent", "x", "y", "z", "yaw", "vx", "vy", "omega", "throttle", "steering",
+               "progress_m", "s_m", "lap")
+
 #: Kinds of :class:`TraceEvent`.
 EVENT_KINDS = ("wall", "contact", "rear_end", "overtake")
 
@@ -85,6 +89,7 @@ class RaceTrace:
     _done: list[bool] = field(default_factory=list, repr=False)
     _counts: list[tuple[int, int, int]] = field(default_factory=list, repr=False)
     _ahead: dict[tuple[int, int], int] = field(default_factory=dict, repr=False)
+    _full: list[list[tuple]] = field(default_factory=list, repr=False)
 
     @property
     def n_cars(self) -> int:
@@ -98,7 +103,7 @@ class RaceTrace:
         self.raceline_xy = None if xy is None else np.asarray(xy, dtype=float)
         self.events = []
         self.result = None
-        self._t, self._rows, self._racing, self._ahead = [], [], [], {}
+        self._t, self._rows, self._racing, self._ahead, self._full = [], [], [], {}, []
         self._counts = [self._count(r) for r in core.race.records]
         self._done = [r.done for r in core.race.records]
         self._sample(core)
@@ -112,6 +117,15 @@ class RaceTrace:
         self._rows.append([(x, y, math.hypot(vx, vy)) for x, y, _, vx, vy, _ in core.states.tolist()])
         self._racing.append([not d for d in self._done])
         self._done = [r.done for r in core.race.records]
+        world = getattr(core, "world", None)  # a stand-in core (tests) may have none
+        n = len(core.race.records)
+        z = world.data.xpos[world.car_body_ids, 2].tolist() if world is not None else [0.0] * n
+        inputs = world.last_actions.tolist() if world is not None else [[0.0, 0.0]] * n
+        self._full.append([
+            (x, y, zi, yaw, vx, vy, om, u[0], u[1], r.progress, getattr(r, "s", 0.0),
+             getattr(r, "laps_completed", 0))
+            for (x, y, yaw, vx, vy, om), zi, u, r in zip(core.states.tolist(), z, inputs, core.race.records)
+        ])
 
     def record(self, core) -> None:
         """Record the state after one control step and the events of that step."""
@@ -154,7 +168,24 @@ class RaceTrace:
         self.speed = rows[:, :, 2].copy()
         self.racing = np.asarray(self._racing, dtype=bool).reshape(len(self._t), self.n_cars)
         self.result = result
-        self._t, self._rows, self._racing = [], [], []
+        self._t, self._rows, self._racing = [], [], []  # _full stays: write_csv reads it
+
+    def write_csv(self, path) -> None:
+        """Write every recorded step of every car as CSV (:data:`CSV_COLUMNS`): race time, car
+        index and agent, position (z: the car body's height), yaw, body-frame velocities, the
+        throttle and steering the car held during the step that led there (normalised, as
+        applied after clipping and any shield), progress along the centerline (unwrapped) and
+        the centerline ``s``, laps completed."""
+        import csv
+        from pathlib import Path
+
+        times = self._t if self._t else self.time.tolist()
+        with Path(path).open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(CSV_COLUMNS)
+            for t, cars in zip(times, self._full):
+                for i, row in enumerate(cars):
+                    w.writerow([f"{t:.2f}", i, self.agents[i], *(f"{v:.6g}" for v in row[:-1]), row[-1]])
 
     def events_of(self, car: int, kind: str | None = None) -> list[TraceEvent]:
         """Events of car ``car`` (of one ``kind`` when given)."""
