@@ -64,11 +64,13 @@ def test_trace_holds_every_step_and_the_counted_collisions(traced):
 
 
 def _fake_core(progress, xy, done=(False, False), walls=(0, 0), contacts=(0, 0), behind=(0, 0), t=0.0):
-    recs = [SimpleNamespace(progress=p, done=d, wall_collisions=w, opponent_collisions=c,
-                            opponent_collisions_from_behind=b)
+    recs = [SimpleNamespace(progress=p, s=p, laps_completed=0, done=d, wall_collisions=w,
+                            opponent_collisions=c, opponent_collisions_from_behind=b)
             for p, d, w, c, b in zip(progress, done, walls, contacts, behind)]
     states = np.array([[x, y, 0.0, 10.0, 0.0, 0.0] for x, y in xy])
-    return SimpleNamespace(track="T", raceline=None, states=states,
+    world = SimpleNamespace(data=SimpleNamespace(xpos=np.zeros((2, 3))), car_body_ids=[0, 1],
+                            last_actions=np.zeros((2, 2)))
+    return SimpleNamespace(track="T", raceline=None, states=states, world=world,
                            race=SimpleNamespace(time=t, records=recs))
 
 

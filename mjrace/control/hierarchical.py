@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,8 +29,13 @@ from mjrace.errors import ConfigError
 from mjrace.planner.high_level import HighLevelPlanner
 from mjrace.raceline import compute_raceline
 
-#: The low-level trackers a hierarchical agent can hand its targets to, by name.
-TRACKERS: dict[str, type[Agent]] = {"lqr": LQRAgent, "pure-pursuit": PurePursuitAgent}
+#: The low-level trackers a hierarchical agent can hand its targets to, by name. The plan keeps
+#: the car off its rival (the game's collision rule), so the LQR follows the plan's path and
+#: speed without braking for cars ahead by itself (its car following off).
+TRACKERS: dict[str, Callable[[], Agent]] = {
+    "lqr": lambda: LQRAgent(LQRConfig(follow_time_headway_s=0.0)),
+    "pure-pursuit": PurePursuitAgent,
+}
 
 
 @dataclass(frozen=True)
@@ -79,10 +85,7 @@ class HierarchicalAgent:
         self.config = dataclasses.replace(config or HierarchicalConfig(), **overrides)
         if self.config.low_level not in TRACKERS:
             raise ConfigError(f"unknown low-level tracker {self.config.low_level!r}; valid: {', '.join(TRACKERS)}")
-        # The plan keeps the car off its rival (the game's collision rule): the tracker follows
-        # the plan's path and speed and does not brake for cars ahead by itself.
-        self.tracker = (LQRAgent(LQRConfig(follow_time_headway_s=0.0)) if self.config.low_level == "lqr"
-                        else TRACKERS[self.config.low_level]())
+        self.tracker = TRACKERS[self.config.low_level]()
         self.planner: HighLevelPlanner | None = None
         self._s: np.ndarray | None = None
         self._progress: np.ndarray | None = None
@@ -116,7 +119,6 @@ class HierarchicalAgent:
         self._plan_id: tuple[int, bool] | None = None
         self._merged = False
         self._ramp_end: float | None = None
-        self._speed = 0.0
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -139,7 +141,6 @@ class HierarchicalAgent:
         e, progress = self._frenet(states, observation.s)
         assert self.planner is not None and self._s is not None  # set by reset and _frenet
         i = observation.index
-        self._speed = float(states[i, 3])
         gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
         near = bool(gaps) and min(gaps) < self.config.rival_range_m
         if not self._merged:
@@ -157,7 +158,7 @@ class HierarchicalAgent:
         plan = self.planner.plan_cache
         if plan is not None and (id(plan), near) != self._plan_id:
             self._plan_id = (id(plan), near)
-            self._path = self._plan_path(plan) if near else self._back_to_line(plan)
+            self._path = self._plan_path(plan, float(states[i, 3])) if near else self._back_to_line(plan)
         v_cap = math.nan
         if plan is not None and len(plan.ego) > 1 and plan.opponent:
             v_cap = float(self.planner.game.bin_hi[plan.ego[1].speed_bin])
@@ -186,9 +187,10 @@ class HierarchicalAgent:
         v_limit = np.where(np.abs(self._dev) < 1e-6, self._base_speed, np.nan)
         return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)
 
-    def _plan_path(self, plan) -> OffsetPath:
+    def _plan_path(self, plan, speed: float) -> OffsetPath:
         """The plan as a path: the racing line, moved to the planned lane at each planned
-        checkpoint whose lane is not the one the racing line crosses (C1 blends in between)."""
+        checkpoint whose lane is not the one the racing line crosses (C1 blends in between),
+        from where the car is and within what it can take at ``speed`` (its forward speed)."""
         assert self.planner is not None and self._s is not None  # only called from act, after reset
         g = self.planner.game
         L = self.track.length
@@ -200,7 +202,7 @@ class HierarchicalAgent:
         s_car = max(s_car, s_root)
         knots_s = [s_car]
         knots_d = [float(np.interp(s_car % L, self._grid, self._dev, period=L))]
-        v2 = max(self._speed, 1.0) ** 2
+        v2 = max(speed, 1.0) ** 2
         a_dev = self.config.lane_change_accel_fraction * (float(self.car.D_f) + float(self.car.D_r)) / float(self.car.m)
         moved = False
         # With a rival in the plan, keep to lane centres: the racing line may run along the

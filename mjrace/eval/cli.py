@@ -159,6 +159,7 @@ def _race(args: argparse.Namespace) -> int:
     from mjrace.eval.race_runner import (  # lazy: start-up time
         RaceSetup,
         VideoConfig,
+        check_output_path,
         check_video_path,
         format_table,
         run_race,
@@ -180,19 +181,10 @@ def _race(args: argparse.Namespace) -> int:
             raise MjraceError(f"--size must look like 640x360, got {args.size!r}") from None
         video_cfg = VideoConfig(width=w, height=h, fps=args.fps, camera=args.camera)
     if args.json is not None:
-        from pathlib import Path
-
-        parent = Path(args.json).parent
-        if not parent.exists():
-            raise MjraceError(f"JSON folder {str(parent)!r} does not exist")
-    trace = None
+        check_output_path(args.json, None, "JSON")
     if args.trace is not None:
-        from pathlib import Path
-
-        if Path(args.trace).suffix.lower() != ".csv":
-            raise MjraceError(f"trace path {args.trace!r} must end in .csv")
-        if not Path(args.trace).resolve().parent.exists():
-            raise MjraceError(f"trace folder {str(Path(args.trace).parent)!r} does not exist")
+        check_output_path(args.trace, ".csv", "trace")
+    trace = None
     if args.plot is not None or args.trace is not None:
         from mjrace.eval.race_plot import check_png_path  # lazy: start-up time
         from mjrace.eval.trace import RaceTrace  # lazy: start-up time

@@ -28,6 +28,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from numpy.typing import ArrayLike  # noqa: E402
 
 from mjrace.errors import MjraceError  # noqa: E402
+from mjrace.eval.race_runner import check_output_path  # noqa: E402
 from mjrace.eval.trace import RaceTrace  # noqa: E402
 from mjrace.vehicle.car_mjcf import CarLook  # noqa: E402
 
@@ -93,14 +94,7 @@ EVENT_STYLE: dict[str, tuple[str, str, str]] = {
 
 def check_png_path(path: str | os.PathLike) -> Path:
     """Fail before the race if a PNG cannot be written at ``path``."""
-    p = Path(path)
-    if p.suffix.lower() != ".png":
-        raise MjraceError(f"plot path {str(p)!r} must end in .png")
-    if str(p.parent) not in ("", ".") and not p.parent.is_dir():
-        raise MjraceError(f"plot folder {str(p.parent)!r} does not exist")
-    if p.parent.is_dir() and not os.access(p.parent, os.W_OK):
-        raise MjraceError(f"plot folder {str(p.parent)!r} is not writable")
-    return p
+    return check_output_path(path, ".png", "plot")
 
 
 def _segments(segs: np.ndarray) -> Sequence[ArrayLike]:

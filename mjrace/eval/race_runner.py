@@ -91,16 +91,22 @@ class VideoConfig:
             raise ConfigError(f"unknown video camera {self.camera!r}; valid: tv, chase, overhead")
 
 
+def check_output_path(path: str | os.PathLike, suffix: str | None, what: str) -> Path:
+    """Fail before the race if the ``what`` file (video, plot, trace, JSON) cannot be written at
+    ``path``: a wrong ``suffix`` (``None``: any), a missing or read-only folder."""
+    p = Path(path)
+    if suffix is not None and p.suffix.lower() != suffix:
+        raise MjraceError(f"{what} path {str(p)!r} must end in {suffix}")
+    if not p.parent.is_dir() and str(p.parent) not in ("", "."):
+        raise MjraceError(f"{what} folder {str(p.parent)!r} does not exist")
+    if p.parent.is_dir() and not os.access(p.parent, os.W_OK):
+        raise MjraceError(f"{what} folder {str(p.parent)!r} is not writable")
+    return p
+
+
 def check_video_path(path: str | os.PathLike) -> Path:
     """Fail before the race if the video cannot be written there."""
-    p = Path(path)
-    if p.suffix.lower() != ".mp4":
-        raise MjraceError(f"video path {str(p)!r} must end in .mp4")
-    if not p.parent.exists() and str(p.parent) not in ("", "."):
-        raise MjraceError(f"video folder {str(p.parent)!r} does not exist")
-    if p.parent.exists() and not os.access(p.parent, os.W_OK):
-        raise MjraceError(f"video folder {str(p.parent)!r} is not writable")
-    return p
+    return check_output_path(path, ".mp4", "video")
 
 
 def alternating_side(k: int) -> str:

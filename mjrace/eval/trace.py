@@ -84,12 +84,13 @@ class RaceTrace:
 
     # Growing buffers while the race runs (lists of Python floats: cheap to append).
     _t: list[float] = field(default_factory=list, repr=False)
-    _rows: list[list[tuple[float, float, float]]] = field(default_factory=list, repr=False)
+    #: per step, per car: the values of CSV_COLUMNS after ``t, car, agent`` (x, y, z, yaw, vx,
+    #: vy, omega, throttle, steering, progress_m, s_m, lap); kept after finish for write_csv
+    _rows: list[list[tuple]] = field(default_factory=list, repr=False)
     _racing: list[list[bool]] = field(default_factory=list, repr=False)
     _done: list[bool] = field(default_factory=list, repr=False)
     _counts: list[tuple[int, int, int]] = field(default_factory=list, repr=False)
     _ahead: dict[tuple[int, int], int] = field(default_factory=dict, repr=False)
-    _full: list[list[tuple]] = field(default_factory=list, repr=False)
 
     @property
     def n_cars(self) -> int:
@@ -103,7 +104,7 @@ class RaceTrace:
         self.raceline_xy = None if xy is None else np.asarray(xy, dtype=float)
         self.events = []
         self.result = None
-        self._t, self._rows, self._racing, self._ahead, self._full = [], [], [], {}, []
+        self._t, self._rows, self._racing, self._ahead = [], [], [], {}
         self._counts = [self._count(r) for r in core.race.records]
         self._done = [r.done for r in core.race.records]
         self._sample(core)
@@ -114,18 +115,15 @@ class RaceTrace:
 
     def _sample(self, core) -> None:
         self._t.append(float(core.race.time))
-        self._rows.append([(x, y, math.hypot(vx, vy)) for x, y, _, vx, vy, _ in core.states.tolist()])
+        world = core.world
+        z = world.data.xpos[world.car_body_ids, 2].tolist()
+        self._rows.append([
+            (x, y, zi, yaw, vx, vy, om, u[0], u[1], r.progress, r.s, r.laps_completed)
+            for (x, y, yaw, vx, vy, om), zi, u, r in zip(core.states.tolist(), z,
+                                                           world.last_actions.tolist(), core.race.records)
+        ])
         self._racing.append([not d for d in self._done])
         self._done = [r.done for r in core.race.records]
-        world = getattr(core, "world", None)  # a stand-in core (tests) may have none
-        n = len(core.race.records)
-        z = world.data.xpos[world.car_body_ids, 2].tolist() if world is not None else [0.0] * n
-        inputs = world.last_actions.tolist() if world is not None else [[0.0, 0.0]] * n
-        self._full.append([
-            (x, y, zi, yaw, vx, vy, om, u[0], u[1], r.progress, getattr(r, "s", 0.0),
-             getattr(r, "laps_completed", 0))
-            for (x, y, yaw, vx, vy, om), zi, u, r in zip(core.states.tolist(), z, inputs, core.race.records)
-        ])
 
     def record(self, core) -> None:
         """Record the state after one control step and the events of that step."""
@@ -163,12 +161,13 @@ class RaceTrace:
     def finish(self, result: dict[str, Any]) -> None:
         """Turn the buffers into arrays and keep the race's results."""
         self.time = np.asarray(self._t, dtype=float)
-        rows = np.asarray(self._rows, dtype=float).reshape(len(self._t), self.n_cars, 3)
-        self.xy = rows[:, :, :2].copy()
-        self.speed = rows[:, :, 2].copy()
-        self.racing = np.asarray(self._racing, dtype=bool).reshape(len(self._t), self.n_cars)
+        n_t = len(self._t)
+        self.xy = np.asarray([[c[:2] for c in cars] for cars in self._rows], dtype=float).reshape(n_t, self.n_cars, 2)
+        self.speed = np.asarray([[math.hypot(c[4], c[5]) for c in cars] for cars in self._rows],
+                                dtype=float).reshape(n_t, self.n_cars)
+        self.racing = np.asarray(self._racing, dtype=bool).reshape(n_t, self.n_cars)
         self.result = result
-        self._t, self._rows, self._racing = [], [], []  # _full stays: write_csv reads it
+        self._t, self._racing = [], []
 
     def write_csv(self, path) -> None:
         """Write every recorded step of every car as CSV (:data:`CSV_COLUMNS`): race time, car
@@ -183,7 +182,7 @@ class RaceTrace:
         with Path(path).open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(CSV_COLUMNS)
-            for t, cars in zip(times, self._full):
+            for t, cars in zip(times, self._rows):
                 for i, row in enumerate(cars):
                     w.writerow([f"{t:.2f}", i, self.agents[i], *(f"{v:.6g}" for v in row[:-1]), row[-1]])
 
