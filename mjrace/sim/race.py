@@ -326,7 +326,6 @@ class Race:
         )
         rows = states.tolist()
         track = self.track
-        passed_before = [r.checkpoints_passed for r in self.records]
         racing = [not r.done for r in self.records]  # collisions count only while racing
         for i, rec in enumerate(self.records):
             s_i, e_i = track.project_near(rows[i][0], rows[i][1], rec.s)
@@ -408,7 +407,7 @@ class Race:
                 if not rec.done:
                     self._end(rec, EndReason.TIME_LIMIT)
         for i, rec in enumerate(self.records):
-            if rec.checkpoints_passed != passed_before[i]:
+            if ev.checkpoint_crossed[i]:  # passed a checkpoint in this step
                 gaps = [abs(o.progress - rec.progress) for j, o in enumerate(self.records) if j != i]
                 near = bool(gaps) and min(gaps) < self.lane_rule.range_m
                 if self.lane_rule.update(i, rec.checkpoints_passed, rec.e, near):

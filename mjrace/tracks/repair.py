@@ -64,8 +64,10 @@ def narrow_folding_widths(track: Track, config: FoldRepairConfig | None = None) 
     seg = np.clip(np.searchsorted(sp, s, side="right") - 1, 0, n - 1)
     ends = (seg, (seg + 1) % n)
     changed = False
+    cur = track  # the widths as read; rebuilt only once some are narrowed
     for _ in range(cfg.max_rounds):
-        cur = Track(track.points, wr, wl, name=track.name, sampling=track.sampling)
+        if changed:
+            cur = Track(track.points, wr, wl, name=track.name, sampling=track.sampling)
         w_inner = np.where(kappa > 0, cur.width_left(s), cur.width_right(s))
         bad = np.abs(kappa) * w_inner >= cfg.trigger
         if not bad.any():
