@@ -148,9 +148,9 @@ def test_rear_slip_guard_brakes_only_near_the_rear_peak():
     def vy_for(ratio: float) -> float:  # rear slip = ratio * peak, with no yaw rate
         return -vx * math.tan(ratio * g.alpha_peak)
 
-    assert g.cap(0.9, vx, vy_for(0.5), 0.0) == 0.9 and not g.active
+    assert g.cap(0.9, vx, vy_for(0.5), 0.0) == 0.9
     mid = g.cap(0.9, vx, vy_for(0.9), 0.0)
-    assert g.active and -0.5 < mid < 0.9
+    assert -0.5 < mid < 0.9  # capped between full throttle and the brake
     assert g.cap(0.9, vx, vy_for(1.0), 0.0) == pytest.approx(-0.5)
     assert g.cap(0.9, vx, vy_for(1.5), 0.0) == pytest.approx(-0.5)   # beyond the peak: full brake
     assert g.cap(-1.0, vx, vy_for(1.0), 0.0) == -1.0                  # never less braking

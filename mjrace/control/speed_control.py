@@ -123,11 +123,9 @@ class RearSlipGuard:
         self.brake = float(brake)
         self.min_speed = float(min_speed)
         self.l_r = float(car.l_r)
-        self.active = False
 
     def cap(self, throttle: float, vx: float, vy: float, omega: float) -> float:
-        """``throttle`` capped as above (``self.active`` says whether the cap bit)."""
-        self.active = False
+        """``throttle`` capped as above."""
         if not self.enabled or vx <= self.min_speed:
             return throttle
         ratio = abs(math.atan((omega * self.l_r - vy) / vx)) / self.alpha_peak
@@ -135,10 +133,7 @@ class RearSlipGuard:
             return throttle
         frac = min(1.0, (ratio - self.guard) / (1.0 - self.guard))
         cap = 1.0 - frac * (1.0 + self.brake)
-        if throttle > cap:
-            self.active = True
-            return cap
-        return throttle
+        return min(throttle, cap)
 
 
 class CarFollowing:
