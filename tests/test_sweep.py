@@ -87,7 +87,9 @@ def test_sweep_config_runs_and_resources():
     assert cfg.runs() == [("ours-seed0", "ours", 0), ("ours-seed2", "ours", 2), ("e2e-seed0", "e2e", 0),
                           ("e2e-seed2", "e2e", 2)]
     assert run_name("configs/mine.yaml", 3) == "mine-seed3"
-    assert run_cpus(load_method_config("ours")) == 16.0  # one per subproc env
+    assert run_cpus(load_method_config("ours", {"training.vec_env": "subproc"})) == 16.0  # one per env
+    assert run_cpus(load_method_config("ours", {"training.workers": 3})) == 3.0  # batched: one per worker
+    assert run_cpus(load_method_config("ours", {"training.workers": 40})) == 16.0  # at most one per env
     assert run_cpus(load_method_config("ours", {"training.vec_env": "dummy"})) == 1.0
     with pytest.raises(ConfigError, match="same run names"):
         SweepConfig(methods=("ours", "a/ours.yaml"))

@@ -136,6 +136,7 @@ class RaceEnv(gym.Env):
         self.render_mode = render_mode
         self.config = cfg
         self.core = RaceCore(cfg)
+        self.core.scored_cars = (0,)  # the opponent's reward is nobody's
         self.model = self.core.model
         self.data = self.core.data
         self.dt = self.core.dt

@@ -131,6 +131,7 @@ def prepare_race(setup: RaceSetup, agents: list[Agent] | None = None) -> tuple[R
     base = make_config(EnvConfig(), track=setup.track, track_scale=setup.scale, car=setup.car, n_cars=n)
     cfg = make_config(base, **setup.env_overrides) if setup.env_overrides else base
     core = RaceCore(cfg)
+    core.scored_cars = ()  # a race reads no reward
     max_time = setup.laps * lap_estimate(core) * setup.time_limit_factor + setup.time_limit_extra_s
     core.race.config = dataclasses.replace(cfg.race, laps=setup.laps, max_time_s=max_time)
     core.reset(seed=setup.seed, car0_side=None if setup.start_side is None

@@ -28,6 +28,8 @@ from mjrace.task.observation import OBS_FIELDS, Observer
 from mjrace.task.reward import TERMS, checkpoint_distance, reward_terms
 from mjrace.vehicle.car_mjcf import LidarLayout
 
+_ZERO_TERMS = dict.fromkeys(TERMS, 0.0)
+
 
 @dataclass
 class StepResult:
@@ -81,6 +83,10 @@ class RaceCore:
                           dataclasses.replace(config.target, source="none"))
         )
         self.shields = self._make_shields()
+        #: The cars whose reward terms :meth:`after_step` computes (the others get zero terms
+        #: and reward 0): every car by default; the single-agent environments score car 0 only,
+        #: the race runner none (nobody reads them there).
+        self.scored_cars: tuple[int, ...] = tuple(range(self.n_cars))
         # Geom lookups for contact classification (cached once).
         ngeom = self.model.ngeom
         # as plain lists: _contacts indexes them with Python ints every control step
@@ -186,16 +192,22 @@ class RaceCore:
         cars whose race is over coast, filter through the shields, and write the result into
         the cars' inputs (``world.set_inputs``). Returns the actions the cars will hold."""
         a = self.validate_actions(actions, self.n_cars)
-        clipped = np.array([abs(u) > 1.0 or abs(v) > 1.0 for u, v in a.tolist()])
-        self.n_clipped += int(clipped.sum())
-        a = np.clip(a, -1.0, 1.0)
+        flat = a.ravel().tolist()
+        clipped = np.array([abs(flat[2 * i]) > 1.0 or abs(flat[2 * i + 1]) > 1.0
+                            for i in range(self.n_cars)])  # fmt: skip
+        if clipped.any():
+            self.n_clipped += int(clipped.sum())
+            a = np.clip(a, -1.0, 1.0)
+        else:
+            a = a.copy()  # the caller's array stays untouched
         done_before = [r.done for r in self.race.records]
-        # A car that finished keeps driving (RaceConfig.finished_keep_driving); one whose race
-        # ended otherwise brakes to a stop, then rolls: braking at a standstill reverses.
-        rcfg = self.config.race
-        for i, (was_done, rec) in enumerate(zip(done_before, self.race.records)):
-            if was_done and not (rcfg.finished_keep_driving and rec.end_reason == EndReason.FINISHED):
-                a[i] = (-1.0, 0.0) if self.states[i, 3] > rcfg.finished_stop_speed_mps else (0.0, 0.0)
+        if any(done_before):
+            # A car that finished keeps driving (RaceConfig.finished_keep_driving); one whose
+            # race ended otherwise brakes to a stop, then rolls: braking at a standstill reverses.
+            rcfg = self.config.race
+            for i, (was_done, rec) in enumerate(zip(done_before, self.race.records)):
+                if was_done and not (rcfg.finished_keep_driving and rec.end_reason == EndReason.FINISHED):
+                    a[i] = (-1.0, 0.0) if self.states[i, 3] > rcfg.finished_stop_speed_mps else (0.0, 0.0)
         if self._shield(a):
             np.clip(a, -1.0, 1.0, out=a)
         self.world.set_inputs(a, validated=True)
@@ -213,7 +225,7 @@ class RaceCore:
         if self.world.diverged:
             self.states = self.world.car_states()
             self.race.abort(EndReason.SIM_DIVERGED)
-            terms = [dict.fromkeys(TERMS, 0.0) for _ in range(n)]
+            terms = [_ZERO_TERMS.copy() for _ in range(n)]
             return StepResult(
                 self.observer.obs.copy(), np.zeros(n), terms, np.ones(n, dtype=bool),
                 np.zeros(n, dtype=bool), clipped,
@@ -225,8 +237,23 @@ class RaceCore:
         else:
             self.observer.project(states)
         ev = self.race.update(states, self.dt, wall_contact, car_contact, np.abs(self._metric.ref_e))
-        ranges, hits = self.lidar.scan(self.rng)
-        alphas = self.world.slip_angles(states).tolist()
+        self.lidar.scan(self.rng)
+        scored = [i for i in self.scored_cars if not done_before[i]]
+        terms = [_ZERO_TERMS.copy() for _ in range(n)]
+        rewards = np.zeros(n)
+        if scored:
+            self._score(scored, states, ev, a, terms, rewards)
+        self._prev_e = np.array([r.e for r in self.race.records])
+        obs = self.observer.update(states)
+        done = np.array([r.done and r.end_reason != EndReason.TIME_LIMIT for r in self.race.records])
+        truncated = np.array([r.end_reason == EndReason.TIME_LIMIT for r in self.race.records])
+        return StepResult(obs.copy(), rewards, terms, done, truncated, clipped)
+
+    def _score(self, scored: list[int], states: np.ndarray, ev, a: np.ndarray,
+               terms: list[dict[str, float]], rewards: np.ndarray) -> None:
+        """Reward terms of the ``scored`` cars into ``terms`` and ``rewards`` (in place)."""
+        ranges, hits = self.lidar.ranges, self.lidar.hits
+        alphas = self.world.slip_angles(states, cars=scored).tolist()
         rr = self.lidar.reward_rays
         ray_ranges, ray_hits = ranges[:, rr].tolist(), hits[:, rr].tolist()
         front = self.lidar.front_mask.tolist()
@@ -235,14 +262,11 @@ class RaceCore:
                                     ev.progress_delta.tolist())
         cfg = self.config.reward
         straight_kappa = self.config.target.straight_kappa
-        terms = []
-        rewards = np.zeros(n)
         prev_targets = self.observer.target_values.tolist()
         violation = self.violation_sq.tolist()
-        for i, rec in enumerate(self.race.records):
-            if done_before[i]:
-                terms.append(dict.fromkeys(TERMS, 0.0))
-                continue
+        records = self.race.records
+        for k, i in enumerate(scored):
+            rec = records[i]
             kappa = self.track.heading_curvature_at(rec.s)[1]
             d_tc = 0.0
             if crossed[i]:
@@ -260,18 +284,13 @@ class RaceCore:
                 speed=rows[i][3],
                 v_target=prev_targets[i][1],
                 throttle=float(a[i, 0]),
-                alpha_f=alphas[i][0],
-                alpha_r=alphas[i][1],
+                alpha_f=alphas[k][0],
+                alpha_r=alphas[k][1],
                 violation_sq=violation[i],
                 progress=progress[i],
             )
-            terms.append(t)
+            terms[i] = t
             rewards[i] = sum(t.values())
-        self._prev_e = np.array([r.e for r in self.race.records])
-        obs = self.observer.update(states)
-        done = np.array([r.done and r.end_reason != EndReason.TIME_LIMIT for r in self.race.records])
-        truncated = np.array([r.end_reason == EndReason.TIME_LIMIT for r in self.race.records])
-        return StepResult(obs.copy(), rewards, terms, done, truncated, clipped)
 
     # ------------------------------------------------------------------ pieces
     def _contacts(self) -> tuple[np.ndarray, np.ndarray]:

@@ -20,6 +20,8 @@ from mjrace.task.config import make_config
 from mjrace.train.opponents import PoolConfig
 
 CONFIG_DIR = Path(__file__).parent / "configs"
+#: Vector env kinds of ``training.vec_env`` (see :class:`TrainingConfig`).
+VEC_ENVS = ("batched", "subproc", "dummy")
 
 
 @dataclass(frozen=True)
@@ -122,7 +124,10 @@ class TrainingConfig:
         total_steps: environment steps of the run (``--steps`` overrides).
         n_envs: parallel environments (one track each, cycling through ``tracks``).
         tracks: track set name of the registry (``paper16``) used for training.
-        vec_env: ``subproc`` (one process per env) or ``dummy`` (all in this process).
+        vec_env: ``batched`` (the environments split over ``workers`` processes, each stepping
+            its share in turn: :mod:`mjrace.train.vec_env`), ``subproc`` (one process per env)
+            or ``dummy`` (all in this process). The same seed gives the same episodes in all
+            three; they differ in wall time only.
         seed: seed of the run.
         checkpoint_every: steps between checkpoints (model, optimiser, normalisation).
         snapshot_every: steps between policy snapshots added to the self-play pool (0: none).
@@ -130,6 +135,8 @@ class TrainingConfig:
         normalize_reward: return-based reward scaling (VecNormalize).
         clip_obs: normalised observations are clipped to this.
         device: torch device, ``auto``, ``cpu`` or ``cuda``.
+        workers: worker processes of the ``batched`` vector env; 0 = one per CPU core this
+            process may use (at most one per environment).
     """
 
     total_steps: int
@@ -143,6 +150,7 @@ class TrainingConfig:
     normalize_reward: bool
     clip_obs: float
     device: str
+    workers: int = 0
 
 
 @dataclass(frozen=True)
@@ -326,8 +334,10 @@ def _check(cfg: MethodConfig, source: str) -> None:
     if cfg.network.layers < 1 or cfg.network.units < 1:
         raise bad("network", "layers and units must be >= 1")
     t = cfg.training
-    if t.vec_env not in ("subproc", "dummy"):
-        raise bad("training.vec_env", f"must be 'subproc' or 'dummy', got {t.vec_env!r}")
+    if t.vec_env not in VEC_ENVS:
+        raise bad("training.vec_env", f"must be one of {', '.join(map(repr, VEC_ENVS))}, got {t.vec_env!r}")
+    if t.workers < 0:
+        raise bad("training.workers", f"must be >= 0 (0: one per CPU core), got {t.workers}")
     if t.device not in ("auto", "cpu", "cuda"):
         raise bad("training.device", f"must be 'auto', 'cpu' or 'cuda', got {t.device!r}")
     for k in ("total_steps", "n_envs", "checkpoint_every"):

@@ -61,19 +61,26 @@ def _make_env(cfg: MethodConfig, track: str, t_s: float, seed: int, solo: bool =
 def make_vec_env(cfg: MethodConfig, t_s: float, seed: int):
     """The ``n_envs`` training environments (tracks cycle through the training set; the last
     ``round(opponents.solo_fraction * n_envs)`` of them have no opponent)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
+
+    from mjrace.train.vec_env import BatchedSubprocVecEnv
 
     tracks = track_names(cfg.training.tracks)
     n = cfg.training.n_envs
     n_solo = round(cfg.opponents.solo_fraction * n)
     fns = [_make_env(cfg, tracks[i % len(tracks)], t_s, seed + i, solo=i >= n - n_solo) for i in range(n)]
-    if cfg.training.vec_env == "subproc" and cfg.training.n_envs > 1:
+    kind = cfg.training.vec_env
+    venv: VecEnv
+    if kind in ("subproc", "batched") and n > 1:
         method = "fork" if "fork" in mp.get_all_start_methods() else None
         if method == "fork":
             # the forked workers inherit the compiled native tire callback and share numba's
             # memory (docs/vehicle.md, "Backends")
             tire_callback.prepare()
-        venv: SubprocVecEnv | DummyVecEnv = SubprocVecEnv(fns, start_method=method)
+        if kind == "batched":
+            venv = BatchedSubprocVecEnv(fns, n_workers=cfg.training.workers or None, start_method=method)
+        else:
+            venv = SubprocVecEnv(fns, start_method=method)
     else:
         venv = DummyVecEnv(fns)
     venv.seed(seed)

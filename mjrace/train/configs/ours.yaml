@@ -38,7 +38,10 @@ training:
   total_steps: 2000000
   n_envs: 16
   tracks: paper16
-  vec_env: subproc
+  # batched: the 16 envs in one worker process per CPU core (mjrace/train/vec_env.py); same
+  # episodes as subproc (one process per env) or dummy, less wall time on few cores
+  vec_env: batched
+  workers: 0          # 0: one per CPU core
   seed: 0
   checkpoint_every: 50000
   snapshot_every: 100000
