@@ -238,3 +238,42 @@ def test_pettingzoo_infos_count_illegal_lane_changes():
     assert infos["car_0"]["illegal_lane_changes"] == records[0].illegal_lane_changes
     assert records[0].illegal_lane_changes >= 1
     env.close()
+
+
+def test_raceline_disk_cache_returns_the_computed_line(tmp_path, monkeypatch) -> None:
+    import pickle
+
+    from mjrace.raceline import compute_raceline
+    from mjrace.task import raceline_cache
+    from mjrace.task.assets import car, track
+
+    monkeypatch.setenv(raceline_cache.CACHE_DIR_ENV, str(tmp_path))
+    tr, params = track("test-1"), car("h2h")
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return compute_raceline(tr, car=params)
+
+    first = raceline_cache.cached_raceline(tr, params, None, compute)
+    again = raceline_cache.cached_raceline(tr, params, None, compute)
+    assert len(calls) == 1  # the second came from disk
+    np.testing.assert_array_equal(first.vx, again.vx)
+    np.testing.assert_array_equal(first.xy, again.xy)
+    assert first.lap_time == again.lap_time
+    # another width, car or track is another entry
+    keys = {raceline_cache.raceline_key(tr, params, None), raceline_cache.raceline_key(tr, params, 1.2),
+            raceline_cache.raceline_key(track("test-2"), params, None),
+            raceline_cache.raceline_key(tr, car("formula"), None)}  # fmt: skip
+    assert len(keys) == 4
+    # a damaged entry is computed again (with a warning) and repaired
+    (entry,) = list((tmp_path / "racelines").glob("*.pkl"))
+    entry.write_bytes(b"not a pickle")
+    with pytest.warns(RuntimeWarning, match="unreadable"):
+        repaired = raceline_cache.cached_raceline(tr, params, None, compute)
+    assert len(calls) == 2 and repaired.lap_time == first.lap_time
+    assert pickle.loads(entry.read_bytes()).lap_time == first.lap_time
+    # switched off: always computed
+    monkeypatch.setenv(raceline_cache.CACHE_SWITCH_ENV, "0")
+    raceline_cache.cached_raceline(tr, params, None, compute)
+    assert len(calls) == 3

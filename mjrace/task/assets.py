@@ -1,7 +1,9 @@
 """Cached loading of tracks, cars and racing lines for the environments.
 
 Sixteen environments in one process (a ``DummyVecEnv``) on the same track share one
-:class:`~mjrace.tracks.Track` and one racing line instead of recomputing them.
+:class:`~mjrace.tracks.Track` and one racing line instead of recomputing them; across
+processes and runs the racing lines come from the disk cache of
+:mod:`mjrace.task.raceline_cache`.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from functools import lru_cache
 from typing import Any
 
 from mjrace.raceline import compute_raceline
+from mjrace.task.raceline_cache import cached_raceline
 from mjrace.tracks.registry import load_track
 from mjrace.vehicle import load_car
 
@@ -33,5 +36,7 @@ def raceline(track_obj, car_params, width: float | None = None):
     """The racing line of ``track_obj`` for ``car_params`` (cached per track object and car)."""
     key = (id(track_obj), track_obj.length, getattr(car_params, "name", None), width)
     if key not in _RACELINES:
-        _RACELINES[key] = (track_obj, compute_raceline(track_obj, width=width, car=car_params))
+        line = cached_raceline(track_obj, car_params, width,
+                               lambda: compute_raceline(track_obj, width=width, car=car_params))  # fmt: skip
+        _RACELINES[key] = (track_obj, line)
     return _RACELINES[key][1]

@@ -125,7 +125,7 @@ class BatchedSubprocVecEnv(VecEnv):
             remote, work_remote = ctx.Pipe()
             fns = CloudpickleWrapper([env_fns[i] for i in sl])
             # daemon: a crashed learner does not leave the workers behind
-            p = ctx.Process(target=_worker, args=(work_remote, remote, fns), daemon=True)
+            p = ctx.Process(target=_worker, args=(work_remote, remote, fns), daemon=True)  # type: ignore[attr-defined]
             p.start()
             work_remote.close()
             self.remotes.append(remote)
