@@ -37,7 +37,7 @@ def main() -> None:
     ap.add_argument("--track", default="test-0")
     ap.add_argument("--repeats", type=int, default=3, help="best of this many timing runs")
     ap.add_argument("--rays", type=int, default=32, help="lidar rays per car (lidar.n_rays)")
-    ap.add_argument("--tire-backend", default="auto", choices=("auto", "python", "numba"),
+    ap.add_argument("--tire-backend", default="auto", choices=("auto", "python", "numba", "native"),
                     help="WorldOptions.tire_backend, through MJRACE_TIRE_BACKEND")  # fmt: skip
     args = ap.parse_args()
     if args.tire_backend != "auto":

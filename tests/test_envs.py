@@ -243,11 +243,12 @@ def test_pettingzoo_infos_count_illegal_lane_changes():
 def test_raceline_disk_cache_returns_the_computed_line(tmp_path, monkeypatch) -> None:
     import pickle
 
+    from mjrace import resources
     from mjrace.raceline import compute_raceline
     from mjrace.task import raceline_cache
     from mjrace.task.assets import car, track
 
-    monkeypatch.setenv(raceline_cache.CACHE_DIR_ENV, str(tmp_path))
+    monkeypatch.setenv(resources.CACHE_DIR_ENV, str(tmp_path))
     tr, params = track("test-1"), car("h2h")
     calls = []
 
@@ -274,6 +275,6 @@ def test_raceline_disk_cache_returns_the_computed_line(tmp_path, monkeypatch) ->
     assert len(calls) == 2 and repaired.lap_time == first.lap_time
     assert pickle.loads(entry.read_bytes()).lap_time == first.lap_time
     # switched off: always computed
-    monkeypatch.setenv(raceline_cache.CACHE_SWITCH_ENV, "0")
+    monkeypatch.setenv(resources.CACHE_SWITCH_ENV, "0")
     raceline_cache.cached_raceline(tr, params, None, compute)
     assert len(calls) == 3

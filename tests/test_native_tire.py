@@ -20,6 +20,7 @@ pytestmark = pytest.mark.skipif(not native_tire.AVAILABLE, reason="numba is not 
 
 PY = WorldOptions(tire_backend="python")
 NB = WorldOptions(tire_backend="numba")
+NATIVE = WorldOptions(tire_backend="native")
 
 
 def _controls(n: int, cars: int, seed: int) -> np.ndarray:
@@ -47,17 +48,19 @@ def _drive_raw(world: World, controls: np.ndarray, t_s_at: int = -1) -> np.ndarr
     return np.array(out)
 
 
-def test_numba_rollout_equals_python_reference_on_a_track() -> None:
+def test_numba_and_native_rollouts_equal_python_reference_on_a_track() -> None:
     track = get_track("oval")
     runs = {}
-    for name, opts in (("python", PY), ("numba", NB)):
+    for name, opts in (("python", PY), ("numba", NB), ("native", NATIVE)):
         with World(track, ["h2h", "h2h"], options=opts) as w:
-            assert isinstance(w._forces, cb.NativeTireForces) == (name == "numba")
+            assert isinstance(w._forces, cb.NativeTireForces) == (name != "python")
             w.reset(seed=3)
             runs[name] = _drive_raw(w, _controls(300, 2, seed=1), t_s_at=150)
     assert np.isfinite(runs["python"]).all()
     assert np.abs(runs["python"][-1] - runs["python"][0]).max() > 1.0  # it did move
     assert np.abs(runs["numba"] - runs["python"]).max() <= 1e-9
+    # the library runs the same operations through the same libm: the same bits
+    assert np.array_equal(runs["native"], runs["python"])
 
 
 def test_native_forces_equal_the_reference_call_for_call() -> None:
@@ -124,9 +127,37 @@ def test_backend_names_and_env_variable(monkeypatch) -> None:
     with pytest.raises(ConfigError, match="unknown tire backend 'fortran'"):
         World(None, ["h2h"])
     monkeypatch.delenv(cb.BACKEND_ENV)
-    assert cb.resolve_backend("auto") == "python"  # the default: numba costs ~115 MB per process
+    # the default: the ahead-of-time library where it can be built (numba and cc are here)
+    assert native_tire.can_build() and cb.resolve_backend("auto") == "native"
+    with World(None, ["h2h"]) as w:
+        assert type(w._forces) is cb.NativeTireForces and w._forces.kind == "native"
+    monkeypatch.setenv(cb.BACKEND_ENV, "python")
     with World(None, ["h2h"]) as w:
         assert type(w._forces) is cb.TireForces
+
+
+def test_native_library_without_cache_or_compiler_is_a_clear_error_or_python(tmp_path, monkeypatch) -> None:
+    import shutil
+
+    monkeypatch.setenv("MJRACE_CACHE", "0")
+    with pytest.raises(ConfigError, match="MJRACE_CACHE=0"):
+        cb.resolve_backend("native")
+    monkeypatch.delenv("MJRACE_CACHE")
+    monkeypatch.setenv("MJRACE_CACHE_DIR", str(tmp_path))  # nothing built there
+    monkeypatch.setattr(shutil, "which", lambda name: None)  # and no C compiler
+    assert not native_tire.can_build()
+    assert cb.resolve_backend("auto") == "python"
+    with pytest.raises(ConfigError, match="C compiler"):
+        cb.resolve_backend("native")
+
+
+def test_damaged_native_library_is_built_again(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("MJRACE_CACHE_DIR", str(tmp_path))
+    path = native_tire.library()
+    assert path.exists() and path.parent == tmp_path / "native"
+    path.write_bytes(b"not a library")
+    lib = native_tire.load_library(path)
+    assert hasattr(lib, "mjrace_tire_control")
 
 
 def _run(code: str, backend: str) -> str:
@@ -155,3 +186,5 @@ def test_python_backend_never_imports_numba_and_prepare_compiles_before_fork() -
     )
     assert _run(code, "python").split() == ["False", "False", "0"]
     assert _run(code, "numba").split() == ["True", "True", "0"]
+    # the ahead-of-time library: native forces without numba in the process
+    assert _run(code, "native").split() == ["False", "True", "0"]

@@ -9,7 +9,8 @@ of exactly these: the track's arrays, the car's parameters, the width, and the s
 ``mjrace.raceline`` package and of the track model (any code change there misses the cache).
 A hit returns the very same floats as a fresh computation (a pickle round trip is exact).
 
-The folder is ``$MJRACE_CACHE_DIR`` or ``~/.cache/mjrace``, in ``racelines/``; set
+The folder is ``racelines/`` in :func:`mjrace.resources.cache_root` (``$MJRACE_CACHE_DIR`` or
+``~/.cache/mjrace``); set
 ``MJRACE_CACHE=0`` to switch the cache off. Entries are written atomically (temporary file,
 then rename), so concurrent workers never read half a file; an unreadable entry is computed
 again and overwritten.
@@ -31,20 +32,14 @@ from typing import Any
 import numpy as np
 
 from mjrace import raceline as raceline_pkg
+from mjrace.resources import cache_root
 from mjrace.tracks import track as track_module
-
-#: Environment variable naming the cache folder (default ``~/.cache/mjrace``).
-CACHE_DIR_ENV = "MJRACE_CACHE_DIR"
-#: Environment variable that switches the cache off when ``0``.
-CACHE_SWITCH_ENV = "MJRACE_CACHE"
 
 
 def cache_dir() -> Path | None:
     """The racing-line cache folder, or None when the cache is switched off."""
-    if os.environ.get(CACHE_SWITCH_ENV, "1") == "0":
-        return None
-    root = os.environ.get(CACHE_DIR_ENV) or os.path.join(os.path.expanduser("~"), ".cache", "mjrace")
-    return Path(root) / "racelines"
+    root = cache_root()
+    return None if root is None else root / "racelines"
 
 
 @lru_cache(maxsize=1)

@@ -20,7 +20,10 @@ generalized forces of all cars are written into ``qfrc_applied`` in one ``pack_i
 more (measured in ``bench/car.py`` and docs/vehicle.md).
 
 Backends: :class:`TireForces` is the plain-Python reference. :class:`NativeTireForces` computes
-the same forces in native code (:mod:`mjrace.vehicle.native_tire`, numba): while one is
+the same forces in native code compiled by numba from the same Python
+(:mod:`mjrace.vehicle.native_tire`): ``native``, a small shared library built ahead of time once
+per machine and code version (numba runs in a subprocess, the racing process only loads the
+library), or ``numba``, compiled in this process (numba's ~115 MB stay resident). While one is
 registered the process-global callback is a C function pointer that finds the data in a native
 table, and data registered with the Python backend (or the warning for a foreign ``MjData``) are
 served from there through a ctypes fallback. :func:`resolve_backend` picks the backend by name.
@@ -56,8 +59,9 @@ _MODEL_OF: dict[int, int] = {}
 _MODELS: dict[int, int] = {}
 _WARNED: set[int] = set()
 
-BACKENDS = ("python", "numba")
-"""Tire-force backends: the plain-Python reference and its numba-compiled twin."""
+BACKENDS = ("python", "numba", "native")
+"""Tire-force backends: the plain-Python reference, its numba JIT-compiled twin, and the same
+compiled ahead of time into a shared library (:func:`mjrace.vehicle.native_tire.library`)."""
 #: Environment variable that picks the backend of ``"auto"`` (``python`` or ``numba``).
 BACKEND_ENV = "MJRACE_TIRE_BACKEND"
 
@@ -182,7 +186,7 @@ class NativeTireForces:
     :attr:`reference`); calling it runs the Python reference. Setting :attr:`coeffs` updates
     the native table at once (no recompile)."""
 
-    __slots__ = ("reference", "ints", "prm", "__weakref__")
+    __slots__ = ("reference", "ints", "prm", "kind", "__weakref__")
 
     def __init__(
         self,
@@ -192,9 +196,12 @@ class NativeTireForces:
         coeffs: Sequence[Coeffs],
         ctrl_adr: Sequence[int],
         delta_max: Sequence[float],
+        kind: str = "numba",
     ) -> None:
-        if not native_tire.AVAILABLE:
+        if kind == "numba" and not native_tire.AVAILABLE:
             raise ConfigError("the numba tire backend needs numba (pip install numba)")
+        #: ``"native"`` (the ahead-of-time library) or ``"numba"`` (compiled in this process)
+        self.kind = kind
         self.reference = TireForces(data, body_ids, dof_adr, coeffs, ctrl_adr, delta_max)
         r = self.reference
         self.ints, self.prm = native_tire.car_blocks(
@@ -242,26 +249,52 @@ AnyTireForces = TireForces | NativeTireForces
 
 
 def resolve_backend(name: str = "auto") -> str:
-    """``"python"`` or ``"numba"`` for ``name``; ``"auto"`` is :data:`BACKEND_ENV` when set, else
-    python. Not numba by default: loading numba's LLVM costs about 115 MB of RSS per process
-    (286 MB for an env process against 145 MB), over the 150 MB an env process may take; set
-    ``MJRACE_TIRE_BACKEND=numba`` (or ``WorldOptions(tire_backend="numba")``) where memory allows,
-    for a tire callback at 1.04x instead of 0.71x the bare ``mj_step`` rate on a race track."""
+    """``"python"``, ``"numba"`` or ``"native"`` for ``name``.
+
+    ``"auto"`` is :data:`BACKEND_ENV` when set, else ``native`` where its library is built or can
+    be built (numba installed and a C compiler ``cc``: :func:`mjrace.vehicle.native_tire.can_build`),
+    else ``python``; a failed build warns once and falls back to ``python``. Both native
+    backends give the Python reference's forces to the last bit; ``native`` keeps numba out of
+    the process (``numba`` costs ~115 MB of RSS per process), for a tire callback at about
+    1.0x instead of 0.65x the bare ``mj_step`` rate on a race track."""
+    explicit = name != "auto"
     if name == "auto":
-        name = os.environ.get(BACKEND_ENV, "") or "python"
+        name = os.environ.get(BACKEND_ENV, "")
+        explicit = bool(name)
+        name = name or ("native" if native_tire.can_build() else "python")
     if name not in BACKENDS:
         raise ConfigError(f"unknown tire backend {name!r}; valid: 'auto', "
                           + ", ".join(repr(b) for b in BACKENDS))  # fmt: skip
     if name == "numba" and not native_tire.AVAILABLE:
         raise ConfigError("tire backend 'numba' needs numba, which does not import here "
                           "(pip install numba, or use tire_backend='python')")  # fmt: skip
+    if name == "native":
+        try:
+            native_tire.library()
+        except ConfigError as exc:
+            if explicit:
+                raise
+            _warn_native_once(str(exc))
+            return "python"
     return name
+
+
+_NATIVE_FAILED: list[str] = []
+
+
+def _warn_native_once(reason: str) -> None:
+    if not _NATIVE_FAILED:
+        _NATIVE_FAILED.append(reason)
+        warnings.warn(f"mjrace: {reason}; the tire forces run in plain Python (set "
+                      f"{BACKEND_ENV}=python to silence this)", RuntimeWarning, stacklevel=3)  # fmt: skip
 
 
 def make_tire_forces(backend: str, *args, **kwargs) -> AnyTireForces:  # type: ignore[no-untyped-def]
     """:class:`TireForces` or :class:`NativeTireForces` by :func:`resolve_backend` name."""
-    cls = NativeTireForces if resolve_backend(backend) == "numba" else TireForces
-    return cls(*args, **kwargs)
+    kind = resolve_backend(backend)
+    if kind == "python":
+        return TireForces(*args, **kwargs)
+    return NativeTireForces(*args, **kwargs, kind=kind)
 
 
 class UnregisteredDataWarning(RuntimeWarning):
@@ -308,19 +341,21 @@ def _table() -> native_tire.NativeTable:
 
 
 def prepare(backend: str = "auto") -> None:
-    """Import numba and compile the native dispatcher now when ``backend`` resolves to numba
-    (no-op otherwise). Call it before forking worker processes: they then inherit the compiled
-    dispatcher and share numba's memory with the parent instead of each importing numba
-    (~115 MB of private pages) and compiling (~0.8 s, ~45 MB)."""
-    if resolve_backend(backend) == "numba":
-        _table().callback()
+    """Make the native dispatcher now when ``backend`` resolves to a native backend (no-op for
+    python): build or load the ahead-of-time library, or import numba and compile. Call it
+    before forking worker processes: they then inherit the dispatcher (and, for ``numba``, share
+    numba's memory with the parent instead of each importing numba, ~115 MB of private pages,
+    and compiling, ~0.8 s)."""
+    kind = resolve_backend(backend)
+    if kind != "python":
+        _table().callback(kind)
 
 
 def dispatcher() -> object | None:
     """The callback mjrace installs now: the native dispatcher while a :class:`NativeTireForces`
     is registered, else :func:`_dispatch` while a :class:`TireForces` is, else None."""
     if _NATIVE:
-        return _table().callback()
+        return _table().callback(next(iter(_NATIVE.values())).kind)
     return _dispatch if _REGISTRY else None
 
 

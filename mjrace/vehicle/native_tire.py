@@ -25,16 +25,33 @@ reference (tests/test_native_tire.py).
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import importlib.metadata
 import importlib.util
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
 from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
+from mjrace.errors import ConfigError
+from mjrace.resources import cache_root
 from mjrace.vehicle.dynamics import COEFF_NAMES
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
 """Whether the native backend can be used in this process (numba is installed; it is imported
 only when the first native callback is compiled, so that importing mjrace stays quick)."""
+
+#: Exported symbols of the ahead-of-time library (:mod:`mjrace.vehicle._tire_aot`).
+_CONTROL, _HEAD, _FALLBACK = "mjrace_tire_control", "mjrace_tire_head", "mjrace_tire_fallback"
+#: Seconds the build of the ahead-of-time library may take (numba's compile and the link).
+BUILD_TIMEOUT_S = 300.0
 
 #: Columns of a table row: data address, addresses of xmat, qvel, ctrl, qfrc_applied, number
 #: of cars, addresses of the per-car int block and of the per-car float block.
@@ -61,6 +78,7 @@ class NativeTable:
         self._fallback_py = fallback
         self._fallback_c = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(self._miss)
         self._callback: object | None = None
+        self._lib: ctypes.CDLL | None = None
 
     def _miss(self, model_addr: int | None, data_addr: int | None) -> None:
         self._fallback_py(model_addr or 0, data_addr or 0)
@@ -82,13 +100,23 @@ class NativeTable:
     def __len__(self) -> int:
         return int(self.head[0])
 
-    def callback(self) -> object:
-        """The ctypes function pointer to install with ``mujoco.set_mjcb_control``."""
+    def callback(self, kind: str = "numba") -> object:
+        """The ctypes function pointer to install with ``mujoco.set_mjcb_control``: the
+        ahead-of-time library's (``kind="native"``, :func:`library`) or numba's JIT-compiled
+        dispatcher (``"numba"``). Either serves every entry of the table (the same kernel), so
+        the first one made is kept for the process."""
         if self._callback is None:
-            # numba is imported (and the dispatcher compiled) only now: start-up time
-            from mjrace.vehicle import _tire_jit
+            if kind == "native":
+                lib = load_library(library())
+                ctypes.c_int64.in_dll(lib, _HEAD).value = self.head.ctypes.data
+                ctypes.c_void_p.in_dll(lib, _FALLBACK).value = ctypes.cast(self._fallback_c, ctypes.c_void_p).value
+                self._lib = lib  # keeps the library loaded
+                self._callback = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)((_CONTROL, lib))
+            else:
+                # numba is imported (and the dispatcher compiled) only now: start-up time
+                from mjrace.vehicle import _tire_jit
 
-            self._callback = _tire_jit.compile_dispatcher(self.head.ctypes.data, self._fallback_c)
+                self._callback = _tire_jit.compile_dispatcher(self.head.ctypes.data, self._fallback_c)
         return self._callback
 
     def add(self, data, ints: np.ndarray, prm: np.ndarray, owner: object) -> None:  # type: ignore[no-untyped-def]
@@ -134,3 +162,79 @@ def set_coeffs(prm: np.ndarray, coeffs: list[tuple[float, ...]], delta_max: list
             raise ValueError(f"coefficient tuple of {len(c)} entries, expected {_N_COEFFS}")
         prm[i, :_N_COEFFS] = c
         prm[i, _N_COEFFS] = dm
+
+
+# ---------------------------------------------------------------------- ahead-of-time library
+def can_build() -> bool:
+    """Whether :func:`library` can build the ahead-of-time library here (numba and llvmlite
+    importable, a C compiler ``cc`` on the PATH), or finds it already built."""
+    path = library_path()
+    if path is not None and path.exists():
+        return True
+    return AVAILABLE and shutil.which("cc") is not None and path is not None
+
+
+@lru_cache(maxsize=1)
+def _build_key() -> str:
+    """Hash of everything the library is made from: the kernel's Python source, the builder, the
+    numba and llvmlite versions, the interpreter and the machine."""
+    here = Path(__file__).parent
+    h = hashlib.sha256()
+    for name in ("dynamics.py", "_tire_jit.py", "_tire_aot.py", "native_tire.py", "car_mjcf.py"):
+        h.update(name.encode())
+        h.update((here / name).read_bytes())
+    for dist in ("numba", "llvmlite"):
+        try:
+            h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(f"{dist}=none".encode())
+    h.update(f"{sys.version}|{platform.machine()}|{platform.system()}".encode())
+    return h.hexdigest()[:24]
+
+
+def library_path() -> Path | None:
+    """Where the ahead-of-time library of this code is kept (None when caching is off)."""
+    root = cache_root()
+    return None if root is None else root / "native" / f"mjrace_tire-{_build_key()}.so"
+
+
+def library() -> Path:
+    """The ahead-of-time tire library, built first when it is not there yet.
+
+    The build runs ``python -m mjrace.vehicle._tire_aot`` in a subprocess (numba's memory never
+    enters this process), writes to a temporary file and renames it into place, so processes
+    building at the same time do not see half a file. Raises :class:`ConfigError` naming the
+    reason when it cannot be built."""
+    path = library_path()
+    if path is None:
+        raise ConfigError("the native tire backend keeps its library in mjrace's cache, which "
+                          "MJRACE_CACHE=0 switches off (use tire_backend='numba' or 'python')")  # fmt: skip
+    if path.exists():
+        return path
+    if not AVAILABLE:
+        raise ConfigError("building the native tire library needs numba (pip install numba)")
+    if shutil.which("cc") is None:
+        raise ConfigError("building the native tire library needs a C compiler 'cc' to link it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".so.tmp")
+    os.close(fd)
+    try:
+        res = subprocess.run([sys.executable, "-m", "mjrace.vehicle._tire_aot", tmp],
+                             capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)  # fmt: skip
+        if res.returncode != 0:
+            tail = (res.stderr or res.stdout).strip().splitlines()[-5:]
+            raise ConfigError("building the native tire library failed: " + " | ".join(tail))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load_library(path: Path) -> ctypes.CDLL:
+    """``dlopen`` the library; a damaged file is built again once."""
+    try:
+        return ctypes.CDLL(str(path))
+    except OSError:
+        path.unlink(missing_ok=True)
+        return ctypes.CDLL(str(library()))
