@@ -294,7 +294,7 @@ def make_tire_forces(backend: str, *args, **kwargs) -> AnyTireForces:  # type: i
     kind = resolve_backend(backend)
     if kind == "python":
         return TireForces(*args, **kwargs)
-    return NativeTireForces(*args, **kwargs, kind=kind)
+    return NativeTireForces(*args, **{**kwargs, "kind": kind})
 
 
 class UnregisteredDataWarning(RuntimeWarning):
