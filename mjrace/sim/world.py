@@ -371,25 +371,28 @@ class World:
             ))  # fmt: skip
         return np.array(rows)
 
-    def slip_angles(self, states: np.ndarray | None = None, cars: Sequence[int] | None = None) -> np.ndarray:
-        """``(n_cars, 2)``: front and rear slip angles (rad) at the current state and steering
-        (``(len(cars), 2)`` for the cars of ``cars`` only).
+    def slip_angles(self, states: np.ndarray | None = None) -> np.ndarray:
+        """``(n_cars, 2)``: front and rear slip angles (rad) at the current state and steering.
 
         ``states`` (from :meth:`car_states` at the current state) saves recomputing them. The
         definitions are :func:`~mjrace.vehicle.dynamics.slip_angles`' in scalar ``math`` (this
         runs every control step; numpy costs ~30 us a car on one state).
         """
         rows = (self.car_states() if states is None else states).tolist()
+        return np.array(self.slip_angle_rows(rows, range(self.n_cars)))
+
+    def slip_angle_rows(self, rows: Sequence[Sequence[float]], cars: Sequence[int]) -> list[tuple[float, float]]:
+        """``(alpha_f, alpha_r)`` of each car of ``cars``, from the rows of :meth:`car_states`
+        as lists (the environments' per-step fast path of :meth:`slip_angles`)."""
         inputs = self._forces.inputs
-        idx = range(self.n_cars) if cars is None else cars
         out = []
-        for i in idx:
+        for i in cars:
             _, _, _, vx, vy, w = rows[i]
             p, u = self.cars[i], inputs[i]
             safe = max(abs(vx), p.v_kin_min)
             sd = u[1] if vx >= 0.0 else -u[1]
             out.append((sd - math.atan((w * p.l_f + vy) / safe), math.atan((w * p.l_r - vy) / safe)))
-        return np.array(out)
+        return out
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray | Sequence, *, validated: bool = False) -> None:

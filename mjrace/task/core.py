@@ -73,6 +73,7 @@ class RaceCore:
         self.n_cars = config.n_cars
         self.race = Race(self.track, self.n_cars, config.race)
         self.lidar = Lidar(self.world, config.lidar)
+        self._front_list = self.lidar.front_mask.tolist()
         self.n_rays = self.lidar.n_rays
         self.obs_dim = len(OBS_FIELDS) + self.n_rays
         self.observer = Observer(self, config.observation, config.target)
@@ -251,43 +252,41 @@ class RaceCore:
 
     def _score(self, scored: list[int], states: np.ndarray, ev, a: np.ndarray,
                terms: list[dict[str, float]], rewards: np.ndarray) -> None:
-        """Reward terms of the ``scored`` cars into ``terms`` and ``rewards`` (in place)."""
-        ranges, hits = self.lidar.ranges, self.lidar.hits
-        alphas = self.world.slip_angles(states, cars=scored).tolist()
-        rr = self.lidar.reward_rays
-        ray_ranges, ray_hits = ranges[:, rr].tolist(), hits[:, rr].tolist()
-        front = self.lidar.front_mask.tolist()
+        """Reward terms of the ``scored`` cars into ``terms`` and ``rewards`` (in place).
+
+        Per scored car only (scalars read from the arrays of that car): cheaper than
+        converting every car's arrays, as this runs at every control step."""
+        lidar = self.lidar
+        rr = lidar.reward_rays
         rows = states.tolist()
-        crossed, cp_dt, progress = (ev.checkpoint_crossed.tolist(), ev.checkpoint_dt.tolist(),
-                                    ev.progress_delta.tolist())
+        alphas = self.world.slip_angle_rows(rows, scored)
         cfg = self.config.reward
         straight_kappa = self.config.target.straight_kappa
-        prev_targets = self.observer.target_values.tolist()
-        violation = self.violation_sq.tolist()
+        targets = self.observer.target_values  # still the previous step's targets
         records = self.race.records
         for k, i in enumerate(scored):
-            rec = records[i]
+            rec, row = records[i], rows[i]
+            e_target, v_target = targets[i].tolist()
+            crossed = int(ev.checkpoint_crossed[i])
             kappa = self.track.heading_curvature_at(rec.s)[1]
-            d_tc = 0.0
-            if crossed[i]:
-                d_tc = checkpoint_distance(rec.e, rows[i][3], prev_targets[i][0], prev_targets[i][1], cfg)
+            d_tc = checkpoint_distance(rec.e, row[3], e_target, v_target, cfg) if crossed else 0.0
             t = reward_terms(
                 cfg,
-                crossed=crossed[i],
-                checkpoint_dt=cp_dt[i],
+                crossed=crossed,
+                checkpoint_dt=float(ev.checkpoint_dt[i]),
                 d_tc=d_tc,
                 on_straight=abs(kappa) < straight_kappa,
-                lateral_rate=(rec.e - self._prev_e[i]) / self.dt,
-                ray_ranges=ray_ranges[i],
-                ray_hits=ray_hits[i],
-                front=front,
-                speed=rows[i][3],
-                v_target=prev_targets[i][1],
+                lateral_rate=(rec.e - float(self._prev_e[i])) / self.dt,
+                ray_ranges=lidar.ranges[i, rr].tolist(),
+                ray_hits=lidar.hits[i, rr].tolist(),
+                front=self._front_list,
+                speed=row[3],
+                v_target=v_target,
                 throttle=float(a[i, 0]),
                 alpha_f=alphas[k][0],
                 alpha_r=alphas[k][1],
-                violation_sq=violation[i],
-                progress=progress[i],
+                violation_sq=float(self.violation_sq[i]),
+                progress=float(ev.progress_delta[i]),
             )
             terms[i] = t
             rewards[i] = sum(t.values())

@@ -72,6 +72,8 @@ class Observer:
         self.obs = np.zeros((self.n_cars, self.obs_dim), dtype=np.float32)
         self._time = -1.0
         self._projected: np.ndarray | None = None
+        self._inv_range = 1.0 / core.config.lidar.range_m
+        self._clip_lidar = observation.clip < 1.0
 
     def reset(self, states: np.ndarray) -> np.ndarray:
         self.ref_s = np.asarray(self.reference.to_frenet(states[:, :2])[0], dtype=float).reshape(-1)
@@ -132,9 +134,16 @@ class Observer:
                 (targets[i][0] - records[i].e) / oc.e_scale_m,
                 targets[i][1] / oc.v_scale_mps,
             ))  # fmt: skip
-        obs[:, :9] = out
-        np.multiply(self.core.lidar.ranges, 1.0 / self.core.config.lidar.range_m, out=obs[:, 9:])
-        if not np.isfinite(obs).all():
-            np.nan_to_num(obs, copy=False, nan=0.0, posinf=oc.clip, neginf=-oc.clip)
-        np.clip(obs, -oc.clip, oc.clip, out=obs)
+        c = oc.clip
+        # NaN -> 0, +-inf -> +-clip, then clipped (np.nan_to_num and np.clip on nine Python
+        # floats cost more than the test); the bounds are exact in float32, so clipping before
+        # the float32 store gives the values clipping after it did
+        obs[:, :9] = [
+            [v if -c <= v <= c else (0.0 if v != v else (c if v > 0.0 else -c)) for v in row]
+            for row in out
+        ]
+        lidar = obs[:, 9:]
+        np.multiply(self.core.lidar.ranges, self._inv_range, out=lidar)
+        if self._clip_lidar:  # ranges lie in [0, range]: only a clip below 1 cuts them
+            np.clip(lidar, -c, c, out=lidar)
         return obs
