@@ -27,8 +27,11 @@ def _pose_on_track(track, s: float, e: float, heading_offset: float = 0.0) -> li
 
 
 def _ray_by_ray(world: World, lidar: Lidar) -> tuple[np.ndarray, np.ndarray]:
-    """The same scan with one ``mj_ray`` per ray (the reference for the batched path)."""
+    """The same scan with one ``mj_ray`` per ray in the race model (the reference for the
+    batched path and for the ray scene)."""
     m, d = world.model, world.data
+    cls = {int(g): HIT_WALL for g in world.ray_wall_geom_ids}
+    cls.update({int(g): HIT_OPPONENT for g in world.chassis_geom_ids})
     ranges = np.full(lidar.site_ids.shape, lidar.config.range_m)
     hits = np.zeros(lidar.site_ids.shape, dtype=np.int8)
     gid = np.zeros(1, dtype=np.int32)
@@ -38,7 +41,7 @@ def _ray_by_ray(world: World, lidar: Lidar) -> tuple[np.ndarray, np.ndarray]:
                                  lidar._geomgroup, 1, int(world.car_body_ids[c]), gid)
             if gid[0] >= 0 and 0 <= dist <= lidar.config.range_m:
                 ranges[c, k] = dist
-                hits[c, k] = lidar._geom_class[gid[0]]
+                hits[c, k] = cls[int(gid[0])]
     return ranges, hits
 
 

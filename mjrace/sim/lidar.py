@@ -5,24 +5,31 @@ extreme right (see :mod:`mjrace.vehicle`). MuJoCo would evaluate rangefinder *se
 physics step; the policy needs ranges only at the control rate, so :class:`Lidar` casts all rays
 of a car in one ``mj_multiRay`` call from the sites' frames after the last substep. Rays only see
 the visual wall meshes and the car chassis boxes (geom groups
-:data:`~mjrace.collision.GROUP_WALL_RAY` and :data:`~mjrace.collision.GROUP_CAR_RAY`), which is
-much cheaper than testing hundreds of wall boxes, and each hit is classified by the geom it
-ended on: :data:`HIT_NONE`, :data:`HIT_WALL` or :data:`HIT_OPPONENT`.
+:data:`~mjrace.collision.GROUP_WALL_RAY` and :data:`~mjrace.collision.GROUP_CAR_RAY`), and each
+hit is classified by the geom it ended on: :data:`HIT_NONE`, :data:`HIT_WALL` or
+:data:`HIT_OPPONENT`.
+
+By default (``LidarConfig.scene = "ray"``) the rays are cast in a small dedicated model, the
+:class:`~mjrace.sim.ray_scene.RayScene` (short wall pieces and one box per car), which gives the
+same ranges to the last bit about twice as fast; ``scene = "race"`` casts in the race model
+itself, the reference the tests and the bench compare with.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 from mjrace.collision import ray_geomgroup
 from mjrace.errors import ConfigError
+from mjrace.sim.ray_scene import HIT_NONE, HIT_OPPONENT, HIT_WALL, RayScene, RaySceneConfig
 
-HIT_NONE = 0
-HIT_WALL = 1
-HIT_OPPONENT = 2
+__all__ = ["HIT_NONE", "HIT_OPPONENT", "HIT_WALL", "SCENES", "Lidar", "LidarConfig"]
+
+#: Where :class:`Lidar` casts: the dedicated ray scene, or the race model (the reference).
+SCENES = ("ray", "race")
 
 
 @dataclass(frozen=True)
@@ -43,6 +50,10 @@ class LidarConfig:
         reward_rays: explicit indices of the reward rays (0 is the leftmost ray).
         front_cone_deg: reward rays within this angle of straight ahead are "front" rays, which
             carry the extra opponent penalty (the paper's set phi).
+        scene: where the rays are cast: ``"ray"``, the small
+            :class:`~mjrace.sim.ray_scene.RayScene` (the default, about twice as fast), or
+            ``"race"``, the race model itself (the reference: the same ranges and classes).
+        ray_scene: how the ray scene cuts the walls (``scene = "ray"`` only).
     """
 
     n_rays: int = 32
@@ -52,8 +63,12 @@ class LidarConfig:
     n_reward_rays: int = 9
     reward_rays: tuple[int, ...] | None = None
     front_cone_deg: float = 30.0
+    scene: str = "ray"
+    ray_scene: RaySceneConfig = field(default_factory=RaySceneConfig)
 
     def __post_init__(self) -> None:
+        if self.scene not in SCENES:
+            raise ConfigError(f"LidarConfig.scene must be one of {SCENES}, got {self.scene!r}")
         if isinstance(self.n_rays, bool) or int(self.n_rays) != self.n_rays or self.n_rays < 1:
             raise ConfigError(f"LidarConfig.n_rays must be a positive integer, got {self.n_rays!r}")
         if not (0.0 <= self.fov_deg <= 360.0):
@@ -68,21 +83,27 @@ class Lidar:
     """Casts and classifies the rays of every car of a world.
 
     Args:
-        world: a :class:`~mjrace.sim.world.World` (uses ``model``, ``data``,
+        world: a :class:`~mjrace.sim.world.World` (uses ``model``, ``data``, ``track``,
             ``lidar_site_ids``, ``car_body_ids``, ``chassis_geom_ids``, ``ray_wall_geom_ids``).
-        config: range, noise, reward subsets.
+        config: range, noise, reward subsets, scene.
+        scene: overrides ``config.scene`` (``Lidar(world, scene="race")``: the reference).
 
     Attributes:
         n_rays: rays per car.
         angles: ``(n_rays,)`` ray angles in the car frame (radians, positive to the left).
         reward_rays: indices of the reward rays; ``front_mask`` marks the front ones among them.
+        scene: ``"ray"`` or ``"race"``.
+        ray_scene: the :class:`~mjrace.sim.ray_scene.RayScene` (``None`` for ``"race"``).
     """
 
-    def __init__(self, world, config: LidarConfig | None = None) -> None:
+    def __init__(self, world, config: LidarConfig | None = None, scene: str | None = None) -> None:
         self.world = world
         self.config = config or LidarConfig()
+        self.scene = self.config.scene if scene is None else scene
+        if self.scene not in SCENES:
+            raise ConfigError(f"Lidar scene must be one of {SCENES}, got {self.scene!r}")
         m = world.model
-        self._model = m
+        self._model = m  # the race model: the sites (and, for scene "race", the cast)
         self._data = world.data
         self.site_ids = np.asarray(world.lidar_site_ids, dtype=int)
         self.n_cars, self.n_rays = self.site_ids.shape
@@ -94,12 +115,21 @@ class Lidar:
             )
         self._bodies = np.asarray(world.car_body_ids, dtype=int)
         self._geomgroup = ray_geomgroup()
-        # hit class by geom id, with one extra last entry so that geom id -1 (no hit) reads NONE
-        cls = np.zeros(m.ngeom + 1, dtype=np.int8)
-        cls[np.asarray(world.ray_wall_geom_ids, dtype=int)] = HIT_WALL
-        cls[np.asarray(world.chassis_geom_ids, dtype=int)] = HIT_OPPONENT
-        cls[-1] = HIT_NONE
-        self._geom_class = cls
+        self.ray_scene: RayScene | None = None
+        if self.scene == "ray":
+            self.ray_scene = RayScene(world, self.config.ray_scene)
+            self._cast_model, self._cast_data = self.ray_scene.model, self.ray_scene.data
+            cast_bodies = self.ray_scene.body_ids
+            self._geom_class = self.ray_scene.geom_class
+        else:
+            self._cast_model, self._cast_data = m, world.data
+            cast_bodies = self._bodies
+            # hit class by geom id, one extra last entry so that geom id -1 (no hit) reads NONE
+            cls = np.zeros(m.ngeom + 1, dtype=np.int8)
+            cls[np.asarray(world.ray_wall_geom_ids, dtype=int)] = HIT_WALL
+            cls[np.asarray(world.chassis_geom_ids, dtype=int)] = HIT_OPPONENT
+            cls[-1] = HIT_NONE
+            self._geom_class = cls
         # per-car rows of contiguous buffers: mj_multiRay writes car c's rays into row c
         self._geomid = np.zeros((self.n_cars, self.n_rays), dtype=np.int32)
         self._dist = np.zeros((self.n_cars, self.n_rays))
@@ -112,7 +142,7 @@ class Lidar:
         else:
             self._sid_index = self._sid_flat
         self._origin_sids = self.site_ids[:, 0].copy()
-        self._body_list = [int(b) for b in self._bodies]
+        self._body_list = [int(b) for b in cast_bodies]  # bodyexclude, in the cast model
         self.ranges = np.full((self.n_cars, self.n_rays), self.config.range_m)
         self.hits = np.zeros((self.n_cars, self.n_rays), dtype=np.int8)
         # Ray angles in the car frame, from the site frames at the model's reference pose.
@@ -158,7 +188,10 @@ class Lidar:
             nothing is hit) and hit classes (:data:`HIT_NONE`, :data:`HIT_WALL`,
             :data:`HIT_OPPONENT`). The arrays are reused between calls: copy to keep them.
         """
-        m, d = self._model, self._data
+        d = self._data  # the race data: the lidar sites
+        m_cast, d_cast = self._cast_model, self._cast_data
+        if self.ray_scene is not None:
+            self.ray_scene.sync()
         rng_m = self.config.range_m
         # ray directions: the z axes of every lidar site (column 2 of the row-major xmat)
         self._vec.reshape(-1, 3)[:] = d.site_xmat[self._sid_index, 2::3]
@@ -166,15 +199,16 @@ class Lidar:
             origins = d.site_xpos[self._origin_sids]
             for c, body in enumerate(self._body_list):
                 mujoco.mj_multiRay(
-                    m, d, origins[c], self._vec[c].reshape(-1), self._geomgroup, 1, body,
-                    self._geomid[c], self._dist[c], None, self.n_rays, rng_m,
+                    m_cast, d_cast, origins[c], self._vec[c].reshape(-1), self._geomgroup, 1,
+                    body, self._geomid[c], self._dist[c], None, self.n_rays, rng_m,
                 )
         else:
             gid = np.zeros(1, dtype=np.int32)
             for c, body in enumerate(self._body_list):
                 for k, sid in enumerate(self.site_ids[c]):
                     self._dist[c, k] = mujoco.mj_ray(
-                        m, d, d.site_xpos[sid], self._vec[c, k], self._geomgroup, 1, body, gid
+                        m_cast, d_cast, d.site_xpos[sid], self._vec[c, k], self._geomgroup, 1,
+                        body, gid,
                     )
                     self._geomid[c, k] = gid[0]
         # a hit past the range (the cutoff culls by bounding sphere) counts as no hit

@@ -123,9 +123,35 @@ def mesh_pieces(p_left: np.ndarray, p_right: np.ndarray, mask: np.ndarray):
     return np.concatenate(verts), np.concatenate(faces)
 
 
+#: Faces of a wall mesh piece by the wall surface they belong to (:func:`wall_face_rows`).
+WALL_FACE_INNER, WALL_FACE_TOP, WALL_FACE_OUTER = 0, 1, 2
+
+
+def wall_face_rows(n_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which surface and which segment each face of a :func:`wall_mesh_pieces` piece is on.
+
+    The layout is fixed by :func:`wall_mesh_pieces`: for each surface (inner, top, outer) one
+    triangle per segment, then the second triangle per segment. MuJoCo keeps the face order of a
+    mesh, so the lidar's ray scene (:mod:`mjrace.sim.ray_scene`) reads a compiled piece's faces
+    with this instead of guessing the surfaces from the geometry.
+
+    Returns:
+        ``(surface, segment)``, each ``(n_faces,)``: ``WALL_FACE_INNER``, ``WALL_FACE_TOP`` or
+        ``WALL_FACE_OUTER``, and the index of the segment (breakpoint interval) in the piece.
+    """
+    n_seg, rem = divmod(int(n_faces), 6)
+    if rem or n_seg < 1:
+        raise ValueError(f"a wall mesh piece has 6 faces per segment, got {n_faces}")
+    surface = np.repeat([WALL_FACE_INNER, WALL_FACE_TOP, WALL_FACE_OUTER], 2 * n_seg)
+    return surface, np.tile(np.arange(n_seg), 6)
+
+
 def wall_mesh_pieces(track: Track, s_b: np.ndarray, side: str, cfg: TrackMjcfConfig):
     """Inner face, top and outer face of one wall over the breakpoints, as open strips of about
-    ``wall_ray_mesh_length_m`` each that together close the loop: a list of ``(v, f)``."""
+    ``wall_ray_mesh_length_m`` each that together close the loop: a list of ``(v, f)``.
+
+    Vertex ``4k + r`` is row ``r`` (inner bottom, inner top, outer top, outer bottom) of the
+    piece's breakpoint ``k``; the face order is :func:`wall_face_rows`'."""
     s = s_b[:-1]
     sign = 1.0 if side == "left" else -1.0
     w = track.width_left(s) if side == "left" else track.width_right(s)
@@ -147,7 +173,7 @@ def wall_mesh_pieces(track: Track, s_b: np.ndarray, side: str, cfg: TrackMjcfCon
         v = rows[idx].reshape(-1, 3)  # vertex 4k + r for row k of the piece
         k = np.arange(len(idx) - 1)
         faces = []
-        for r in range(3):
+        for r in (WALL_FACE_INNER, WALL_FACE_TOP, WALL_FACE_OUTER):  # rows r, r + 1 of vertices
             p, q, p1, q1 = 4 * k + r, 4 * k + r + 1, 4 * (k + 1) + r, 4 * (k + 1) + r + 1
             faces += [np.stack([p, q, p1], 1), np.stack([q, q1, p1], 1)]
         f = np.concatenate(faces)
