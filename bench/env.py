@@ -3,8 +3,9 @@
 Prints JSON: env steps/s and real-time factor of ``HeadToHead-v0`` (2 cars, 2 x 32 lidar rays, the
 tire model in the control callback, race bookkeeping, observation and reward) at the car's
 validated physics step, the rate of bare ``mj_step`` on the same model in the same run (no
-callback, same number of substeps per control step), their cost ratio, the lidar cost per scan,
-and the peak RSS of the process.
+callback, same number of substeps per control step), their cost ratio, the lidar cost per scan
+(the env's ray scene, and the full-model cast of ``Lidar(..., scene="race")`` in the same run,
+interleaved, with their ratio), and the peak RSS of the process.
 
 The bare-physics baseline replays the environment's own trajectory: the state at the start of
 every control step of one env run and the tire forces of its last substep are recorded, then
@@ -118,12 +119,17 @@ def main() -> None:
                 world.reset(seed=k)
         return time.perf_counter() - t0
 
-    def run_lidar() -> float:
+    from mjrace.sim.lidar import Lidar
+
+    # the full-model cast (the lidar's reference path) beside the env's ray scene
+    race_lidar = Lidar(world, core.lidar.config, scene="race")
+
+    def run_lidar(lidar) -> float:
         env.reset(seed=0)
-        n = 2000
+        n = max(100, 64000 // args.rays)
         t0 = time.perf_counter()
         for _ in range(n):
-            core.lidar.scan()
+            lidar.scan()
         return (time.perf_counter() - t0) / n
 
     t_env = min(run_env() for _ in range(args.repeats))
@@ -131,7 +137,10 @@ def main() -> None:
     t_bare = min(run_bare_replay() for _ in range(args.repeats)) - t_copy
     t_idle = min(run_bare_idle() for _ in range(args.repeats))
     t_world = min(run_world() for _ in range(args.repeats))
-    t_scan = min(run_lidar() for _ in range(args.repeats))
+    t_scan = t_scan_race = float("inf")
+    for _ in range(args.repeats):  # interleaved: the two see the same machine load
+        t_scan = min(t_scan, run_lidar(core.lidar))
+        t_scan_race = min(t_scan_race, run_lidar(race_lidar))
     sps = args.steps / t_env
     bare_sps = args.steps / t_bare
     result = {
@@ -155,6 +164,9 @@ def main() -> None:
         "us_per_world_step": round(t_world / args.steps * 1e6, 1),
         "lidar_us_per_scan_all_cars": round(t_scan * 1e6, 1),
         "lidar_us_per_car_scan": round(t_scan * 1e6 / core.n_cars, 1),
+        "lidar_scene": core.lidar.scene,
+        "lidar_race_model_us_per_car_scan": round(t_scan_race * 1e6 / core.n_cars, 1),
+        "lidar_race_model_over_ray_scene": round(t_scan_race / t_scan, 2),
         "rss_mb_peak": round(_rss_mb(), 1),
         "rss_mb_before_env": round(rss0, 1),
         "targets": {"real_time_factor": ">= 40", "env_cost_over_bare_physics": "<= 2", "rss_mb_peak": "<= 150"},

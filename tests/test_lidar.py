@@ -156,3 +156,146 @@ def test_ray_count_errors() -> None:
         LidarConfig(fov_deg=400.0)
     with World(None, ["h2h"]) as w, pytest.raises(ConfigError, match="LidarLayout\\(n_rays=64\\)"):
         Lidar(w, LidarConfig(n_rays=64))
+
+
+# ---------------------------------------------------------------------- the ray scene
+def _stadium(straight_m: float = 60.0, radius_m: float = 20.0, step_m: float = 1.0):
+    """Two exactly straight sides joined by half circles: its straight walls' inner faces are
+    planar (MuJoCo refuses the convex hull of a planar mesh piece)."""
+    from mjrace.tracks.track import Track
+
+    n_s, n_c = int(straight_m / step_m), int(math.pi * radius_m / step_m)
+    pts = [(-straight_m / 2 + i * step_m, -radius_m) for i in range(n_s)]
+    pts += [(straight_m / 2 + radius_m * math.cos(a), radius_m * math.sin(a))
+            for a in -math.pi / 2 + math.pi * np.arange(n_c) / n_c]  # fmt: skip
+    pts += [(straight_m / 2 - i * step_m, radius_m) for i in range(n_s)]
+    pts += [(-straight_m / 2 + radius_m * math.cos(a), radius_m * math.sin(a))
+            for a in math.pi / 2 + math.pi * np.arange(n_c) / n_c]  # fmt: skip
+    return Track(np.array(pts), 3.5, 3.5, name="stadium")
+
+
+def _hilly():
+    from mjrace.tracks.generator import GeneratorConfig, generate_track
+
+    cfg = GeneratorConfig(elevation_amplitude_m=2.0, bank_max_rad=0.1)
+    return generate_track(5, "ccw", "moderate", config=cfg, name="hilly-5")
+
+
+def _random_poses(track, rng: np.random.Generator, car_width: float, n: int) -> list[np.ndarray]:
+    """Ego anywhere across the road (a third of them against a wall, some facing it), the
+    opponent 1.5-12 m ahead or behind at any heading: every hit class and grazing rays."""
+    out = []
+    for i in range(n):
+        s = rng.uniform(0.0, track.length)
+        wl, wr = float(track.width_left(s)), float(track.width_right(s))
+        if i % 3 == 0:  # against the left or right wall
+            e = (wl if i % 2 else -wr) * rng.uniform(0.93, 1.0) - (1 if i % 2 else -1) * car_width / 2
+            head = rng.uniform(-0.5, 0.5)
+        else:
+            e, head = rng.uniform(-wr, wl) * 0.8, rng.uniform(-math.pi, math.pi) * (i % 3 == 1)
+        ds = rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 12.0) if i % 5 else rng.uniform(3.0, 8.0)
+        s1 = s + ds
+        e1 = rng.uniform(-float(track.width_right(s1)), float(track.width_left(s1))) * 0.8
+        out.append(np.array([_pose_on_track(track, s, e, head),
+                             _pose_on_track(track, s1, e1, rng.uniform(-math.pi, math.pi))]))  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize("track_name", ["oval", "test-0", "paper16-cw-steep-0", "hilly", "stadium"])
+def test_ray_scene_equals_the_race_model(track_name: str) -> None:
+    """Ranges and classes of the ray scene equal the full-model cast exactly (the golden races
+    see them), 1080 rays, on shipped, generated (elevation and banking) and straight tracks."""
+    from mjrace.vehicle.car_mjcf import LidarLayout
+
+    track = {"hilly": _hilly, "stadium": _stadium}.get(track_name, lambda: get_track(track_name))()
+    cfg = LidarConfig(n_rays=1080, range_m=20.0)
+    with World(track, ["h2h", "h2h"], lidar=LidarLayout(n_rays=1080)) as w:
+        ray, ref = Lidar(w, cfg), Lidar(w, cfg, scene="race")
+        assert ray.scene == "ray" and ref.scene == "race" and ref.ray_scene is None
+        assert ray.ray_scene is not None
+        assert ray.ray_scene.wall_faces == ("all" if track_name == "hilly" else "inner")
+        assert ray.ray_scene.model.ngeom < w.model.ngeom / 5
+        rng = np.random.default_rng(11)
+        counts = np.zeros(3, dtype=int)
+        for poses in _random_poses(track, rng, w.cars[0].width, 40):
+            w.reset(poses=poses)
+            r_ref, h_ref = (a.copy() for a in ref.scan())
+            r, h = ray.scan()
+            assert np.array_equal(h, h_ref)
+            assert np.abs(r - r_ref).max() <= 1e-6
+            assert np.array_equal(r, r_ref)  # in fact to the last bit (ray_scene's docstring)
+            counts += np.bincount(h.ravel(), minlength=3)
+        assert counts.min() > 0  # every hit class was exercised, the opponent included
+        # and while driving (the chassis pitches and rolls): a few steps into a wall
+        w.reset(poses=[_pose_on_track(track, 5.0, 0.0, 0.4), _pose_on_track(track, 9.0, 0.0)])
+        for _ in range(60):
+            w.step([[1.0, 0.3], [0.8, -0.2]])
+            r_ref, h_ref = (a.copy() for a in ref.scan())
+            r, h = ray.scan()
+            assert np.array_equal(r, r_ref) and np.array_equal(h, h_ref)
+
+
+def test_ray_scene_options_and_errors(oval_world) -> None:
+    from mjrace.sim.ray_scene import RaySceneConfig
+
+    w = oval_world
+    w.reset(poses=[_pose_on_track(w.track, 30.0, 1.0), _pose_on_track(w.track, 36.0, -1.0)])
+    ref = Lidar(w, LidarConfig(scene="race")).scan()[0].copy()
+    for rs in (RaySceneConfig(wall_faces="all"), RaySceneConfig(wall_piece_length_m=6.0)):
+        lidar = Lidar(w, LidarConfig(ray_scene=rs))
+        assert np.array_equal(lidar.scan()[0], ref)
+    short = Lidar(w, LidarConfig(ray_scene=RaySceneConfig(wall_piece_length_m=6.0))).ray_scene
+    assert short is not None and short.n_wall_pieces > len(w.ray_wall_geom_ids)
+    with pytest.raises(ConfigError, match="scene"):
+        LidarConfig(scene="nope")
+    with pytest.raises(ConfigError, match="scene"):
+        Lidar(w, scene="nope")
+    with pytest.raises(ConfigError, match="wall_faces"):
+        RaySceneConfig(wall_faces="outer")
+    with pytest.raises(ConfigError, match="wall_piece_length_m"):
+        RaySceneConfig(wall_piece_length_m=-1.0)
+
+
+def test_wall_face_rows_match_the_mesh_layout() -> None:
+    """The face layout the ray scene relies on: inner faces use vertex rows 0-1, top 1-2,
+    outer 2-3 (vertex 4k + r), and segment k joins breakpoints k and k + 1."""
+    from mjrace.tracks.mjcf_config import TrackMjcfConfig
+    from mjrace.tracks.mjcf_geometry import wall_face_rows, wall_mesh_pieces, wall_segments
+
+    track, cfg = get_track("oval"), TrackMjcfConfig()
+    for side in ("left", "right"):
+        s_b, _, _ = wall_segments(track, side, cfg)
+        v, f = wall_mesh_pieces(track, s_b, side, cfg)[0]
+        surface, segment = wall_face_rows(len(f))
+        for face, surf, seg in zip(f, surface, segment):
+            assert set(face % 4) <= {surf, surf + 1}
+            assert set(face // 4) == {seg, seg + 1}
+    with pytest.raises(ValueError, match="6 faces per segment"):
+        wall_face_rows(10)
+
+
+def test_env_observations_do_not_depend_on_the_scene() -> None:
+    """Through the user interface: a fixed-seed episode gives the same observations and
+    rewards with the ray scene and with the full-model reference."""
+    import gymnasium as gym
+
+    import mjrace  # noqa: F401 - registers the envs
+
+    runs = []
+    for scene in ("ray", "race"):
+        env = gym.make("mjrace/HeadToHead-v0", track="test-0", lidar={"scene": scene},
+                       opponent=lambda ob: np.array([0.7, 0.05]))  # fmt: skip
+        assert env.unwrapped.core.lidar.scene == scene
+        obs, _ = env.reset(seed=4)
+        rng = np.random.default_rng(0)
+        rows = [obs]
+        for _ in range(150):
+            obs, rew, term, trunc, _ = env.step(rng.uniform([0.2, -0.4], [1.0, 0.4]).astype(np.float32))
+            rows.append(np.append(obs, rew))
+            if term or trunc:
+                break
+        env.close()
+        runs.append(rows)
+    assert len(runs[0]) == len(runs[1]) > 20
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
