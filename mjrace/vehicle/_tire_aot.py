@@ -33,12 +33,11 @@ from types import FunctionType
 
 import llvmlite.binding as llvm
 from llvmlite import ir
-from numba import carray, njit, types
+from numba import njit, types
 from numba.extending import intrinsic
 
 from mjrace.vehicle import _tire_jit
 from mjrace.vehicle.dynamics import body_forces
-from mjrace.vehicle.native_tire import ROW
 
 HEAD_SYMBOL = "mjrace_tire_head"
 FALLBACK_SYMBOL = "mjrace_tire_fallback"
@@ -79,9 +78,9 @@ def _call_fallback(typingctx, m, d):  # type: ignore[no-untyped-def]
     return sig, codegen
 
 
-def _numpy_model_row_kernel():  # type: ignore[no-untyped-def]
-    """:func:`mjrace.vehicle._tire_jit._dispatch_row` and everything it calls, compiled again
-    from the same Python with the ``numpy`` error model (no exception machinery)."""
+def _numpy_model_serve():  # type: ignore[no-untyped-def]
+    """:func:`mjrace.vehicle._tire_jit._serve` and everything it calls, compiled again from the
+    same Python with the ``numpy`` error model (no exception machinery)."""
     g = dict(vars(_tire_jit))
 
     def rebuild(name: str):  # type: ignore[no-untyped-def]
@@ -89,26 +88,18 @@ def _numpy_model_row_kernel():  # type: ignore[no-untyped-def]
         return njit(error_model="numpy")(FunctionType(f.__code__, g, name, f.__defaults__, f.__closure__))
 
     g["_forces_nb"] = njit(error_model="numpy")(body_forces)
-    for name in ("_clamp_nb", "tire_kernel", "_dispatch_row"):
+    for name in ("_clamp_nb", "tire_kernel", "_dispatch_row", "_serve"):
         g[name] = rebuild(name)
-    return g["_dispatch_row"]
+    return g["_serve"]
 
 
 def _dispatcher():  # type: ignore[no-untyped-def]
-    row_kernel = _numpy_model_row_kernel()
-    i64_ptr, ptr_to_int = _tire_jit._i64_ptr, _tire_jit._ptr_to_int
+    serve, ptr_to_int = _numpy_model_serve(), _tire_jit._ptr_to_int
 
     @njit(types.void(types.voidptr, types.voidptr), error_model="numpy")
     def dispatch(m, d):  # type: ignore[no-untyped-def]
-        head = carray(i64_ptr(_head()), (2,))
-        n = head[0]
-        tab = carray(i64_ptr(head[1]), (n, ROW))
-        a = ptr_to_int(d)
-        for j in range(n):
-            if tab[j, 0] == a:
-                row_kernel(tab, j)
-                return
-        _call_fallback(m, d)
+        if not serve(_head(), ptr_to_int(d)):
+            _call_fallback(m, d)
 
     return dispatch
 

@@ -108,19 +108,26 @@ def _dispatch_row(tab, j):  # type: ignore[no-untyped-def]
     tire_kernel(n, xmat, qvel, ctrl, qfrc, ints, prm)
 
 
+@njit(cache=True)
+def _serve(head_addr, data_addr):  # type: ignore[no-untyped-def]
+    """The forces of the data at ``data_addr`` when the table behind ``head_addr`` has it;
+    False when it does not (the caller then falls back)."""
+    head = carray(_i64_ptr(head_addr), (2,))
+    n = head[0]
+    tab = carray(_i64_ptr(head[1]), (n, ROW))
+    for j in range(n):
+        if tab[j, 0] == data_addr:
+            _dispatch_row(tab, j)
+            return True
+    return False
+
+
 def compile_dispatcher(head_addr: int, fallback: object) -> object:
     """numba cfunc ``void(const mjModel*, mjData*)`` over the table at ``head_addr``."""
 
     @cfunc(types.void(types.voidptr, types.voidptr))
     def dispatch(m, d):  # type: ignore[no-untyped-def]
-        head = carray(_i64_ptr(head_addr), (2,))
-        n = head[0]
-        tab = carray(_i64_ptr(head[1]), (n, ROW))
-        a = _ptr_to_int(d)
-        for j in range(n):
-            if tab[j, 0] == a:
-                _dispatch_row(tab, j)
-                return
-        fallback(m, d)
+        if not _serve(head_addr, _ptr_to_int(d)):
+            fallback(m, d)
 
     return dispatch.ctypes
