@@ -17,7 +17,7 @@ condition enforced (DESIGN.md's reading of eq. 5, lambdas as time constants) is:
 
 ``h''`` depends on the command through the body accelerations ``(vx', vy', omega')`` of the
 dynamic bicycle (eq. 2), nonlinearly in steering. The shield linearises ``psi`` in ``u`` around
-the linearisation point (finite differences of the vehicle model's accelerations) and solves::
+the linearisation point and solves::
 
     min_{u, sl, sr}  K_viol (sl^2 + sr^2) + w_d (d - d_ref)^2 + w_s (s - s_ref)^2
     s.t.             psi_lin,left(u)  + sl >= 0,   psi_lin,right(u) + sr >= 0,
@@ -43,6 +43,20 @@ documented in ``docs/control.md`` with measurements):
   new solution (``sqp_iterations``), keeping the best iterate under the true (nonlinear)
   objective.
 
+**Evaluation.** With the built-in eq. 2 model everything the rows need that does not depend on
+the command is computed once per call (:meth:`CBFShield._prepare`): the Frenet rates, the
+corners' offsets and their sines and cosines now and at the end of the hold (``e`` and ``mu``
+at the end of the hold are those of the Euler step, which do not depend on ``u``). A row set
+for one command then costs two :func:`~mjrace.vehicle.dynamics.body_forces` calls and a few
+dozen flops, with the very operations of the straightforward evaluation (the same bits). The
+derivatives ``d psi / d u`` are analytic (:func:`~mjrace.vehicle.dynamics.body_forces_jacobian`
+chained through the Euler step and the Frenet kinematics, forward mode in the two command
+directions) instead of finite differences. A user-supplied acceleration model, or
+``reference=True``, uses the straightforward evaluation and one-sided finite differences
+(``CBFConfig.fd_step``). OSQP is driven through its solver object's ``update_data_vec`` /
+``update_data_mat`` / ``solve`` (what :meth:`osqp.OSQP.update` and ``solve`` call, without their
+argument copies and result objects).
+
 The lambdas decay with the curriculum time scale ``t_s`` as ``lambda_i = lambda_i0 (1 - t_s)``
 (eq. 6): at ``t_s = 1`` the condition becomes ``h >= 0``, which does not depend on ``u``, and the
 shield passes every command through.
@@ -63,7 +77,7 @@ from mjrace.control.agent import clip_action
 from mjrace.control.cbf_config import CBFConfig
 from mjrace.control.frenet import FrenetTable, wrap_angle
 from mjrace.errors import ConfigError
-from mjrace.vehicle.dynamics import body_forces, model_coeffs
+from mjrace.vehicle.dynamics import body_forces, body_forces_jacobian, model_coeffs
 
 # OSQP statuses whose x is usable: solved, solved inaccurate, max iterations reached.
 _USABLE_STATUS = (1, 2, 7)
@@ -104,6 +118,9 @@ class CBFShield:
         control_dt: control period, seconds (the hold time unless ``config.hold_time`` is set).
         t_s_init: initial curriculum time scale (see :meth:`set_t_s`).
         tire_t_s_init: initial tire time scale (``None``: same as ``t_s_init``).
+        reference: evaluate the rows the straightforward way and linearise them by finite
+            differences (``config.fd_step``) also for the built-in model: the method a
+            user-supplied ``accelerations`` model gets, kept to check and time the fast path.
     """
 
     track: Any
@@ -113,6 +130,7 @@ class CBFShield:
     control_dt: float = 0.02
     t_s_init: float = 0.0
     tire_t_s_init: float | None = None
+    reference: bool = False
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -152,6 +170,8 @@ class CBFShield:
         self.lambda1 = self.config.lambda1_0 * (1.0 - t)
         self.lambda2 = self.config.lambda2_0 * (1.0 - t)
         self._acc = self._make_acc()
+        self._analytic = self.accelerations is None and not self.reference
+        self._coeffs = model_coeffs(self.car_params, self.tire_t_s)
 
     def reset(self) -> None:
         """Forget the projection hint and the warm start (new episode)."""
@@ -217,6 +237,30 @@ class CBFShield:
             eps_rel=cfg.eps_rel,
             max_iter=cfg.max_iter,
         )
+        # The solver object behind OSQP's Python interface: its update_data_vec /
+        # update_data_mat / solve are what OSQP.update / OSQP.solve call, without the argument
+        # copies, derivative cache and result namespace (~30 us a round); None: use those.
+        low = getattr(self._qp, "_solver", None)
+        if not all(hasattr(low, n) for n in ("update_data_vec", "update_data_mat", "solve")):
+            low = None
+        self._low = low
+        self._lo = self._l.copy()
+
+    def _solve_qp(self, q: np.ndarray | None, lo: np.ndarray, Ax: np.ndarray):
+        """Update ``q`` (unless None), ``l`` and ``A``'s values and solve: ``(x, status, us)``."""
+        low = self._low
+        if low is None:
+            if q is None:
+                self._qp.update(l=lo, Ax=Ax)
+            else:
+                self._qp.update(q=q, l=lo, Ax=Ax)
+            res = self._qp.solve(raise_error=False)
+            return res.x, res.info.status_val, float(res.info.solve_time) * 1e6
+        low.update_data_vec(q=q, l=lo, u=None)
+        low.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
+        low.solve()
+        info = low.info
+        return low.solution.x, info.status_val, float(info.solve_time) * 1e6
 
     # ------------------------------------------------------------------ barrier
     def _local(self, state: np.ndarray, s_hint: float | None) -> tuple[_Local, float]:
@@ -297,12 +341,160 @@ class CBFShield:
         end, *_ = self._psi(g, g.e + H * e_dot, g.mu + H * mu_dot, vx1, vy1, om1, acc1)
         return now + end
 
+    # ------------------------------------------------------------------ fast rows (eq. 2)
+    def _prepare(self, g: _Local) -> None:
+        """Everything the rows need that does not depend on the command, once per call.
+
+        The expressions are those of :meth:`_psi` (the same operations, so the rows come out
+        with the same bits), split into the command-free part computed here and the part that
+        depends on the accelerations (:meth:`_rows`). At the end of the hold ``e`` and ``mu``
+        follow from the current rates only, so their sines, cosines and the corner offsets are
+        also per call.
+        """
+        kappa = g.kappa
+        l12 = self.lambda1 * self.lambda2
+        lsum = self.lambda1 + self.lambda2
+        H = self.hold
+        # now
+        mu = g.mu
+        sm, cm = math.sin(mu), math.cos(mu)
+        v_t = g.vx * cm - g.vy * sm
+        v_n = g.vx * sm + g.vy * cm
+        one_m = max(1.0 - kappa * g.e, 1e-3)
+        mu_dot = g.om - kappa * v_t / one_m
+        rest = -mu_dot * v_n / one_m + kappa * v_t * v_n / one_m**2
+        md2 = mu_dot * mu_dot
+        now = []  # per corner: dp, p mu'^2, lsum e_c', h
+        for k, (a, b) in enumerate(g.corners):
+            p = a * sm + b * cm
+            dp = a * cm - b * sm
+            ec_d = v_n + dp * mu_dot
+            h = g.w_left - (g.e + p) if k < 2 else g.w_right + (g.e + p)
+            now.append((dp, p * md2, lsum * ec_d, h))
+        self._h_now = (min(now[0][3], now[1][3]), min(now[2][3], now[3][3]))
+        # end of the hold: e and mu of the Euler step
+        e1 = g.e + H * v_n
+        mu1 = mu + H * mu_dot
+        sm1, cm1 = math.sin(mu1), math.cos(mu1)
+        one1 = max(1.0 - kappa * e1, 1e-3)
+        end = []  # per corner: p, dp, h
+        for k, (a, b) in enumerate(g.corners):
+            p = a * sm1 + b * cm1
+            dp = a * cm1 - b * sm1
+            h = g.w_left - (e1 + p) if k < 2 else g.w_right + (e1 + p)
+            end.append((p, dp, h))
+        self._pc = (
+            g.vx, g.vy, g.om, kappa, l12, lsum, H,
+            sm, cm, one_m, rest, mu_dot * v_t, tuple(now),
+            sm1, cm1, one1, tuple(end),
+        )  # fmt: skip
+
+    def _rows(self, g: _Local, d: float, s: float) -> list[float]:
+        """The 8 ``psi`` rows for command ``(d, s)``: :meth:`_evaluate`'s values, from
+        :meth:`_prepare`'s per-call part (built-in model), else :meth:`_evaluate` itself."""
+        if not self._analytic:
+            return self._evaluate(g, d, s)
+        (vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt, now,
+         sm1, cm1, one1, end) = self._pc  # fmt: skip
+        c = self._coeffs
+        m, iz = c[0], c[1]
+        delta = s * self._delta_max
+        fx, fy, mz = body_forces(c, vx, vy, om, d, delta)
+        ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
+        mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
+        base = ax * sm + ay * cm + mdvt
+        out = []
+        for k in range(4):
+            dp, pmd2, led, h = now[k]
+            ec_dd = base + dp * mu_dd - pmd2
+            out.append(-l12 * ec_dd - led + h if k < 2 else l12 * ec_dd + led + h)
+        if H <= 0.0:
+            return out + out
+        vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
+        fx, fy, mz = body_forces(c, vx1, vy1, om1, d, delta)
+        ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
+        v_t = vx1 * cm1 - vy1 * sm1
+        v_n = vx1 * sm1 + vy1 * cm1
+        mu_dot = om1 - kappa * v_t / one1
+        rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
+        mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
+        base = ax * sm1 + ay * cm1 + mu_dot * v_t
+        md2 = mu_dot * mu_dot
+        for k in range(4):
+            p, dp, h = end[k]
+            ec_d = v_n + dp * mu_dot
+            ec_dd = base + dp * mu_dd - p * md2
+            if k < 2:
+                out.append(-l12 * ec_dd - lsum * ec_d + h)
+            else:
+                out.append(l12 * ec_dd + lsum * ec_d + h)
+        return out
+
+    def _jacobian(
+        self, g: _Local, d: float, s: float, psi_u, steering: bool = True
+    ) -> np.ndarray:
+        """``d psi / d(d, s)`` at command ``(d, s)``, ``(8, 2)``: analytic for the built-in
+        model (:meth:`_prepare` first), else :meth:`_gradient`'s finite differences (the
+        steering column only when ``steering``; NaN otherwise)."""
+        if not self._analytic:
+            return self._gradient(g, np.array([d, s]), psi_u, steering)
+        (vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, _, _, now,
+         sm1, cm1, one1, end) = self._pc  # fmt: skip
+        c = self._coeffs
+        m, iz = c[0], c[1]
+        dm = self._delta_max
+        delta = s * dm
+        # Forward mode in the two command directions (throttle, normalised steering).
+        (fx, fy, mz), (jx, jy, jz) = body_forces_jacobian(c, vx, vy, om, d, delta)
+        ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
+        t0 = ((jx[3] / m, jy[3] / m, jz[3] / iz), (jx[4] * dm / m, jy[4] * dm / m, jz[4] * dm / iz))
+        cols: list[list[float]] = [[], []]
+        for j, (tax, tay, taw) in enumerate(t0):
+            tmu_dd = taw - kappa * (cm * tax - sm * tay) / one_m
+            tbase = tax * sm + tay * cm
+            col = cols[j]
+            for k in range(4):
+                tec_dd = tbase + now[k][0] * tmu_dd
+                col.append(-l12 * tec_dd if k < 2 else l12 * tec_dd)
+        if H <= 0.0:
+            return np.array((cols[0] + cols[0], cols[1] + cols[1])).T
+        vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
+        (fx, fy, mz), (jx, jy, jz) = body_forces_jacobian(c, vx1, vy1, om1, d, delta)
+        ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
+        v_t = vx1 * cm1 - vy1 * sm1
+        v_n = vx1 * sm1 + vy1 * cm1
+        mu_dot = om1 - kappa * v_t / one1
+        for j, (tax, tay, taw) in enumerate(t0):
+            tvx, tvy, tom = H * tax, H * tay, H * taw  # tangent of the end-of-hold velocities
+            td, ts = (1.0, 0.0) if j == 0 else (0.0, dm)
+            tax1 = (jx[0] * tvx + jx[1] * tvy + jx[2] * tom + jx[3] * td + jx[4] * ts) / m
+            tay1 = (jy[0] * tvx + jy[1] * tvy + jy[2] * tom + jy[3] * td + jy[4] * ts) / m
+            taw1 = (jz[0] * tvx + jz[1] * tvy + jz[2] * tom + jz[3] * td + jz[4] * ts) / iz
+            tax1 += tvy * om1 + vy1 * tom
+            tay1 -= tvx * om1 + vx1 * tom
+            tv_t = tvx * cm1 - tvy * sm1
+            tv_n = tvx * sm1 + tvy * cm1
+            tmu_dot = tom - kappa * tv_t / one1
+            trest = (
+                -(tmu_dot * v_n + mu_dot * tv_n) / one1
+                + kappa * (tv_t * v_n + v_t * tv_n) / one1**2
+            )
+            tmu_dd = taw1 - kappa * ((cm1 * tax1 - sm1 * tay1) / one1 + trest)
+            tbase = tax1 * sm1 + tay1 * cm1 + tmu_dot * v_t + mu_dot * tv_t
+            tmd2 = 2.0 * mu_dot * tmu_dot
+            col = cols[j]
+            for k in range(4):
+                p, dp, _ = end[k]
+                tec = lsum * (tv_n + dp * tmu_dot) + l12 * (tbase + dp * tmu_dd - p * tmd2)
+                col.append(-tec if k < 2 else tec)
+        return np.array(cols).T
+
     def evaluate(self, state: np.ndarray, u: np.ndarray, s_hint: float | None = None) -> dict:
         """Barrier values and ``psi`` (now and at the end of the hold) of a command at a state."""
         g, s = self._local(np.asarray(state, dtype=float), s_hint)
         u = clip_action(u)
-        psi = self._evaluate(g, float(u[0]), float(u[1]))
-        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
+        h_l, h_r = self._setup_call(g)
+        psi = self._rows(g, float(u[0]), float(u[1]))
         return {
             "s": s,
             "e": g.e,
@@ -313,6 +505,14 @@ class CBFShield:
             "psi_left_end": min(psi[4], psi[5]) if self.hold > 0 else math.nan,
             "psi_right_end": min(psi[6], psi[7]) if self.hold > 0 else math.nan,
         }
+
+    def _setup_call(self, g: _Local) -> tuple[float, float]:
+        """Per-call preparation; returns the closest corners' ``(h_left, h_right)``."""
+        if self._analytic:
+            self._prepare(g)
+            return self._h_now
+        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
+        return h_l, h_r
 
     def _merit(self, du0: float, du1: float, psi) -> float:
         """The QP objective with the true (nonlinear) ``psi``: used to keep the best iterate."""
@@ -352,9 +552,8 @@ class CBFShield:
         g, _ = self._local(state, s_hint)
         info: dict[str, Any] = {"active": False, "qp_solves": 0, "solve_time_us": 0.0}
         info["solver_failed"] = False
-        psi_ref = self._evaluate(g, d_ref, s_ref)
-        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
-        info["h_left"], info["h_right"] = h_l, h_r
+        info["h_left"], info["h_right"] = self._setup_call(g)
+        psi_ref = self._rows(g, d_ref, s_ref)
         if self.lambda1 * self.lambda2 == 0.0 or min(psi_ref) >= -self.config.activation_tol:
             # Safe, or (lambdas 0) psi = h does not depend on u: nothing to filter.
             return self._finish(u_ref, u_ref, psi_ref, psi_ref, info)
@@ -362,29 +561,25 @@ class CBFShield:
         cfg = self.config
         u_lin, psi_lin, merit_lin = self._scan(g, d_ref, s_ref, psi_ref)
         u_out, psi_out, merit_out = u_lin, psi_lin, merit_lin
-        q = np.array([-2 * cfg.weight_throttle * d_ref, -2 * cfg.weight_steering * s_ref, 0, 0])
+        q: np.ndarray | None = np.array(
+            [-2 * cfg.weight_throttle * d_ref, -2 * cfg.weight_steering * s_ref, 0.0, 0.0]
+        )
+        lo, Ax = self._lo, self._Ax
         for _ in range(cfg.sqp_iterations):
-            G = self._gradient(g, u_lin, psi_lin)  # (8, 2) d psi / d u
-            lo = self._l.copy()
+            G = self._jacobian(g, float(u_lin[0]), float(u_lin[1]), psi_lin)  # d psi / d u
             lo[:8] = G @ u_lin - np.asarray(psi_lin)
-            Ax = self._Ax
             Ax[0:8] = G[:, 0]
             Ax[9:17] = G[:, 1]
-            self._qp.update(q=q, l=lo, Ax=Ax)
-            res = self._qp.solve(raise_error=False)
+            z, status, t_us = self._solve_qp(q, lo, Ax)
+            q = None  # q is the same in every round of a call
             info["qp_solves"] += 1
-            info["solve_time_us"] += float(res.info.solve_time) * 1e6
-            z = res.x
-            if (
-                z is None
-                or not np.all(np.isfinite(z[:2]))
-                or res.info.status_val not in _USABLE_STATUS
-            ):
+            info["solve_time_us"] += t_us
+            if z is None or not np.all(np.isfinite(z[:2])) or status not in _USABLE_STATUS:
                 info["solver_failed"] = True
                 self._setup_qp()  # drop a corrupted warm start
                 break
             u_new = np.clip(z[:2], -1.0, 1.0)
-            psi_new = self._evaluate(g, float(u_new[0]), float(u_new[1]))
+            psi_new = self._rows(g, float(u_new[0]), float(u_new[1]))
             merit_new = self._merit(u_new[0] - d_ref, u_new[1] - s_ref, psi_new)
             if merit_new < merit_out:
                 u_out, psi_out, merit_out = u_new, psi_new, merit_new
@@ -394,16 +589,18 @@ class CBFShield:
         info["active"] = bool(np.any(u_out != u_ref))
         return self._finish(u_out, u_ref, psi_ref, psi_out, info)
 
-    def _gradient(self, g: _Local, u: np.ndarray, psi_u) -> np.ndarray:
-        """``d psi / d(d, s)`` by one-sided finite differences inside the box, ``(8, 2)``."""
+    def _gradient(self, g: _Local, u: np.ndarray, psi_u, steering: bool = True) -> np.ndarray:
+        """``d psi / d(d, s)`` by one-sided finite differences inside the box, ``(8, 2)``
+        (the reference method; the steering column NaN unless ``steering``)."""
         h = self.config.fd_step
         d, s = float(u[0]), float(u[1])
         hd = h if d + h <= 1.0 else -h
         hs = h if s + h <= 1.0 else -h
         p0 = np.asarray(psi_u)
-        G = np.empty((8, 2))
+        G = np.full((8, 2), np.nan)
         G[:, 0] = (np.asarray(self._evaluate(g, d + hd, s)) - p0) / hd
-        G[:, 1] = (np.asarray(self._evaluate(g, d, s + hs)) - p0) / hs
+        if steering:
+            G[:, 1] = (np.asarray(self._evaluate(g, d, s + hs)) - p0) / hs
         return G
 
     def _scan(
@@ -419,26 +616,28 @@ class CBFShield:
         """
         cfg = self.config
         K, wd, ws = cfg.K_viol, cfg.weight_throttle, cfg.weight_steering
-        h = cfg.fd_step if d_ref + cfg.fd_step <= 1.0 else -cfg.fd_step
-        p_d = self._evaluate(g, d_ref + h, s_ref)
-        gd = [(p_d[i] - psi_ref[i]) / h for i in range(8)]
-        left, right = (0, 1, 4, 5), (2, 3, 6, 7)
+        # throttle slope of each row at u_ref
+        gd = self._jacobian(g, d_ref, s_ref, psi_ref, steering=False)[:, 0].tolist()
+        g0, g1, g2, g3, g4, g5, g6, g7 = gd
         best_m, best_u = math.inf, (d_ref, s_ref)
         for s_k in (*self._scan_grid, s_ref):
-            pk = psi_ref if s_k == s_ref else self._evaluate(g, d_ref, s_k)
+            pk = psi_ref if s_k == s_ref else self._rows(g, d_ref, s_k)
             cands = [d_ref, -1.0, 1.0]
             for i in range(8):
                 if pk[i] < 0.0 and abs(gd[i]) > 1e-12:
-                    cands.append(min(max(d_ref - pk[i] / gd[i], -1.0), 1.0))
+                    r = min(max(d_ref - pk[i] / gd[i], -1.0), 1.0)
+                    if r not in cands:  # a repeated candidate has the same value: cannot win
+                        cands.append(r)
+            p0, p1, p2, p3, p4, p5, p6, p7 = pk
             m_s = ws * (s_k - s_ref) ** 2
             for d in cands:
                 dd = d - d_ref
-                cl = min(0.0, *(pk[i] + gd[i] * dd for i in left))
-                cr = min(0.0, *(pk[i] + gd[i] * dd for i in right))
+                cl = min(0.0, p0 + g0 * dd, p1 + g1 * dd, p4 + g4 * dd, p5 + g5 * dd)
+                cr = min(0.0, p2 + g2 * dd, p3 + g3 * dd, p6 + g6 * dd, p7 + g7 * dd)
                 m = K * (cl * cl + cr * cr) + wd * dd * dd + m_s
                 if m < best_m:
                     best_m, best_u = m, (d, s_k)
-        psi_best = self._evaluate(g, best_u[0], best_u[1])
+        psi_best = self._rows(g, best_u[0], best_u[1])
         merit = self._merit(best_u[0] - d_ref, best_u[1] - s_ref, psi_best)
         return np.array(best_u), psi_best, merit
 

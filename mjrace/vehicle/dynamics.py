@@ -115,6 +115,120 @@ def body_forces(
     return fx, fy, mz
 
 
+def body_forces_jacobian(
+    c: Coeffs, vx: float, vy: float, w: float, d: float, delta: float, d_side: float = 1.0
+) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
+    """:func:`body_forces` and its Jacobian, analytically; scalar `math`.
+
+    Returns ``((F_x, F_y, M_z), (dF_x, dF_y, dM_z))`` where each ``dF`` is the 5-tuple of
+    partial derivatives with respect to ``(vx, vy, omega, d, delta)``. The forces are computed
+    with the same operations as :func:`body_forces` (the same bits). Where the model has a
+    kink the one-sided derivative is taken: at ``d = 0`` (the speed limiter acts only when the
+    throttle pushes in the direction of travel) the side of ``d_side``'s sign, at ``vx = 0``
+    the ``vx > 0`` side; at the limiter's cut-off (``g = 0``) the side where it is 0.
+    """
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll,
+     vlim, vl0, vlinv) = c  # fmt: skip
+    speed = abs(vx)
+    sg = 1.0 if vx >= 0.0 else -1.0  # d speed / d vx
+    cmv = cm1 - cm2 * vx
+    drive = cmv * d
+    drive_vx = -cm2 * d
+    drive_d = cmv
+    if speed > vl0 and (d if d != 0.0 else d_side) * vx > 0.0:
+        raw = (vlim - speed) * vlinv
+        if raw > 0.0:
+            drive_vx = drive_vx * raw - drive * vlinv * sg
+            drive_d = cmv * raw
+            drive *= raw
+        else:
+            drive = drive_vx = drive_d = 0.0
+    th = _tanh(vx / vroll)
+    frx = drive - croll * th - cd * vx * abs(vx)
+    frx_vx = drive_vx - croll * (1.0 - th * th) / vroll - 2.0 * cd * speed
+    frx_d = drive_d
+    if speed >= vkin:
+        lam, lam_vx = 1.0, 0.0
+    elif speed <= vkmin:
+        lam, lam_vx = 0.0, 0.0
+    else:
+        span = vkin - vkmin
+        s = (speed - vkmin) / span
+        lam = s * s * (3.0 - 2.0 * s)
+        lam_vx = 6.0 * s * (1.0 - s) / span * sg
+    fx = fy = mz = 0.0
+    zero5 = (0.0, 0.0, 0.0, 0.0, 0.0)
+    jx = jy = jz = zero5
+    if lam > 0.0:
+        sd = delta if vx >= 0.0 else -delta
+        inv = 1.0 / speed
+        qf = (w * lf + vy) / speed
+        qr = (w * lr - vy) / speed
+        af = sd - _atan(qf)
+        ar = _atan(qr)
+        tf = 1.0 / (1.0 + qf * qf)
+        tr = 1.0 / (1.0 + qr * qr)
+        xf, xr = bf * af, br * ar
+        inf_, inr = cf * _atan(xf), cr * _atan(xr)
+        ffy = df * _sin(inf_)
+        fry = dr * _sin(inr)
+        ffy_a = df * _cos(inf_) * cf * bf / (1.0 + xf * xf)
+        fry_a = dr * _cos(inr) * cr * br / (1.0 + xr * xr)
+        # d ffy / d (vx, vy, w, delta), d fry / d (vx, vy, w)
+        f_vx, f_vy, f_w, f_dl = (
+            ffy_a * tf * qf * inv * sg, -ffy_a * tf * inv, -ffy_a * tf * lf * inv, ffy_a * sg,
+        )  # fmt: skip
+        r_vx, r_vy, r_w = -fry_a * tr * qr * inv * sg, -fry_a * tr * inv, fry_a * tr * lr * inv
+        sdl = _sin(delta)
+        cosd = _cos(delta)
+        fx = frx - ffy * sdl
+        fy = fry + ffy * cosd
+        mz = ffy * lf * cosd - fry * lr
+        jx = (frx_vx - sdl * f_vx, -sdl * f_vy, -sdl * f_w, frx_d, -sdl * f_dl - ffy * cosd)
+        jy = (r_vx + cosd * f_vx, r_vy + cosd * f_vy, r_w + cosd * f_w, 0.0,
+              cosd * f_dl - ffy * sdl)  # fmt: skip
+        lc = lf * cosd
+        jz = (lc * f_vx - lr * r_vx, lc * f_vy - lr * r_vy, lc * f_w - lr * r_w, 0.0,
+              lc * f_dl - ffy * lf * sdl)  # fmt: skip
+        if lam == 1.0:
+            return (fx, fy, mz), (jx, jy, jz)
+        fx_dyn, fy_dyn, mz_dyn = fx, fy, mz
+        fx *= lam
+        fy *= lam
+        mz *= lam
+    else:
+        fx_dyn = fy_dyn = mz_dyn = 0.0
+    k = 1.0 - lam
+    tand = _tan(delta)
+    ax = frx / m
+    kw = tand / L
+    kr = lr * kw
+    ay = kr * ax + (kr * vx - vy) / tau
+    aw = kw * ax + (kw * vx - w) / tau
+    fx += k * m * (ax - vy * w)  # the order of body_forces (the same bits)
+    fy += k * m * (ay + vx * w)
+    mz += k * iz * aw
+    kx, ky, kz = m * (ax - vy * w), m * (ay + vx * w), iz * aw
+    # derivatives of the kinematic forces (kx, ky, kz)
+    ax_vx, ax_d = frx_vx / m, frx_d / m
+    kw_dl = (1.0 + tand * tand) / L
+    kr_dl = lr * kw_dl
+    ay_dl = kr_dl * (ax + vx / tau)
+    aw_dl = kw_dl * (ax + vx / tau)
+    kx_v = (m * ax_vx, -m * w, -m * vy, m * ax_d, 0.0)
+    ky_v = (m * (kr * ax_vx + kr / tau + w), -m / tau, m * vx, m * kr * ax_d, m * ay_dl)
+    kz_v = (iz * (kw * ax_vx + kw / tau), 0.0, -iz / tau, iz * kw * ax_d, iz * aw_dl)
+    # blend: F = lam F_dyn + (1 - lam) F_kin
+    jx = tuple(lam * a + k * b for a, b in zip(jx, kx_v))
+    jy = tuple(lam * a + k * b for a, b in zip(jy, ky_v))
+    jz = tuple(lam * a + k * b for a, b in zip(jz, kz_v))
+    if lam_vx != 0.0:
+        jx = (jx[0] + lam_vx * (fx_dyn - kx), *jx[1:])
+        jy = (jy[0] + lam_vx * (fy_dyn - ky), *jy[1:])
+        jz = (jz[0] + lam_vx * (mz_dyn - kz), *jz[1:])
+    return (fx, fy, mz), (jx, jy, jz)
+
+
 def _body_forces_np(
     c: Coeffs, vx: np.ndarray, vy: np.ndarray, w: np.ndarray, d: np.ndarray, delta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
