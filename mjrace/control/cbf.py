@@ -264,7 +264,7 @@ class CBFShield:
 
     # ------------------------------------------------------------------ barrier
     def _local(self, state: np.ndarray, s_hint: float | None) -> tuple[_Local, float]:
-        x, y, phi, vx, vy, om = (float(v) for v in state[:6])
+        x, y, phi, vx, vy, om = state[:6].tolist()
         hint = s_hint if s_hint is not None else self._s_hint
         fp = self._table.project(x, y, hint)
         self._s_hint = fp.s
@@ -388,28 +388,34 @@ class CBFShield:
             sm, cm, one_m, rest, mu_dot * v_t, tuple(now),
             sm1, cm1, one1, tuple(end),
         )  # fmt: skip
+        c = self._coeffs
+        self._pf = (  # the same, flat, for _rows
+            c, c[0], c[1], self._delta_max, g.vx, g.vy, g.om, kappa, l12, lsum, H,
+            sm, cm, one_m, rest, mu_dot * v_t, *now[0], *now[1], *now[2], *now[3],
+            sm1, cm1, one1, *end[0], *end[1], *end[2], *end[3],
+        )  # fmt: skip
 
     def _rows(self, g: _Local, d: float, s: float) -> list[float]:
         """The 8 ``psi`` rows for command ``(d, s)``: :meth:`_evaluate`'s values, from
         :meth:`_prepare`'s per-call part (built-in model), else :meth:`_evaluate` itself."""
         if not self._analytic:
             return self._evaluate(g, d, s)
-        (vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt, now,
-         sm1, cm1, one1, end) = self._pc  # fmt: skip
-        c = self._coeffs
-        m, iz = c[0], c[1]
-        delta = s * self._delta_max
+        (c, m, iz, dmax, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
+         q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
+         sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
+        # Unrolled over the corners (L1 L2 R1 R2): per corner q = p'(mu), r = p mu'^2,
+        # t = lsum e_c', h; at the end of the hold P = p, Q = p', H = h.
+        delta = s * dmax
         fx, fy, mz = body_forces(c, vx, vy, om, d, delta)
         ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
         mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
         base = ax * sm + ay * cm + mdvt
-        out = []
-        for k in range(4):
-            dp, pmd2, led, h = now[k]
-            ec_dd = base + dp * mu_dd - pmd2
-            out.append(-l12 * ec_dd - led + h if k < 2 else l12 * ec_dd + led + h)
+        n0 = -l12 * (base + q0 * mu_dd - r0) - t0 + h0
+        n1 = -l12 * (base + q1 * mu_dd - r1) - t1 + h1
+        n2 = l12 * (base + q2 * mu_dd - r2) + t2 + h2
+        n3 = l12 * (base + q3 * mu_dd - r3) + t3 + h3
         if H <= 0.0:
-            return out + out
+            return [n0, n1, n2, n3, n0, n1, n2, n3]
         vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
         fx, fy, mz = body_forces(c, vx1, vy1, om1, d, delta)
         ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
@@ -420,74 +426,99 @@ class CBFShield:
         mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
         base = ax * sm1 + ay * cm1 + mu_dot * v_t
         md2 = mu_dot * mu_dot
-        for k in range(4):
-            p, dp, h = end[k]
-            ec_d = v_n + dp * mu_dot
-            ec_dd = base + dp * mu_dd - p * md2
-            if k < 2:
-                out.append(-l12 * ec_dd - lsum * ec_d + h)
-            else:
-                out.append(l12 * ec_dd + lsum * ec_d + h)
-        return out
+        return [
+            n0, n1, n2, n3,
+            -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
+            -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
+            l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
+            l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
+        ]  # fmt: skip
 
-    def _jacobian(
-        self, g: _Local, d: float, s: float, psi_u, steering: bool = True
-    ) -> np.ndarray:
-        """``d psi / d(d, s)`` at command ``(d, s)``, ``(8, 2)``: analytic for the built-in
-        model (:meth:`_prepare` first), else :meth:`_gradient`'s finite differences (the
-        steering column only when ``steering``; NaN otherwise)."""
+    def _rows_jac(
+        self, g: _Local, d: float, s: float, steering: bool = True
+    ) -> tuple[list[float], list[list[float]]]:
+        """:meth:`_rows` and ``d psi / d d`` (and ``d psi / d s`` when ``steering``) at
+        ``(d, s)``: ``(psi, [column_d, column_s])``, each column the 8 rows.
+
+        Built-in model: analytic, forward mode in the command directions through
+        :func:`~mjrace.vehicle.dynamics.body_forces_jacobian`, the Euler step of the hold and
+        the Frenet kinematics (``psi`` with the same bits as :meth:`_rows`). Otherwise
+        :meth:`_evaluate` and :meth:`_gradient`'s finite differences.
+        """
         if not self._analytic:
-            return self._gradient(g, np.array([d, s]), psi_u, steering)
-        (vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, _, _, now,
-         sm1, cm1, one1, end) = self._pc  # fmt: skip
-        c = self._coeffs
-        m, iz = c[0], c[1]
-        dm = self._delta_max
+            psi = self._evaluate(g, d, s)
+            G = self._gradient(g, np.array([d, s]), psi, steering)
+            return psi, G.T.tolist() if steering else [G[:, 0].tolist()]
+        (c, m, iz, dm, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
+         q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
+         sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
         delta = s * dm
-        # Forward mode in the two command directions (throttle, normalised steering).
         (fx, fy, mz), (jx, jy, jz) = body_forces_jacobian(c, vx, vy, om, d, delta)
         ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
-        t0 = ((jx[3] / m, jy[3] / m, jz[3] / iz), (jx[4] * dm / m, jy[4] * dm / m, jz[4] * dm / iz))
-        cols: list[list[float]] = [[], []]
-        for j, (tax, tay, taw) in enumerate(t0):
+        mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
+        base = ax * sm + ay * cm + mdvt
+        psi = [
+            -l12 * (base + q0 * mu_dd - r0) - t0 + h0,
+            -l12 * (base + q1 * mu_dd - r1) - t1 + h1,
+            l12 * (base + q2 * mu_dd - r2) + t2 + h2,
+            l12 * (base + q3 * mu_dd - r3) + t3 + h3,
+        ]
+        # tangents of (vx', vy', omega') now, per command direction (throttle, steering)
+        dirs = [(jx[3] / m, jy[3] / m, jz[3] / iz, 1.0, 0.0)]
+        if steering:
+            dirs.append((jx[4] * dm / m, jy[4] * dm / m, jz[4] * dm / iz, 0.0, dm))
+        cols: list[list[float]] = []
+        for tax, tay, taw, _, _ in dirs:
             tmu_dd = taw - kappa * (cm * tax - sm * tay) / one_m
             tbase = tax * sm + tay * cm
-            col = cols[j]
-            for k in range(4):
-                tec_dd = tbase + now[k][0] * tmu_dd
-                col.append(-l12 * tec_dd if k < 2 else l12 * tec_dd)
+            cols.append([
+                -l12 * (tbase + q0 * tmu_dd), -l12 * (tbase + q1 * tmu_dd),
+                l12 * (tbase + q2 * tmu_dd), l12 * (tbase + q3 * tmu_dd),
+            ])  # fmt: skip
         if H <= 0.0:
-            return np.array((cols[0] + cols[0], cols[1] + cols[1])).T
+            return psi + psi, [col + col for col in cols]
         vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
         (fx, fy, mz), (jx, jy, jz) = body_forces_jacobian(c, vx1, vy1, om1, d, delta)
         ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
         v_t = vx1 * cm1 - vy1 * sm1
         v_n = vx1 * sm1 + vy1 * cm1
         mu_dot = om1 - kappa * v_t / one1
-        for j, (tax, tay, taw) in enumerate(t0):
+        rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
+        mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
+        base = ax * sm1 + ay * cm1 + mu_dot * v_t
+        md2 = mu_dot * mu_dot
+        psi += [
+            -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
+            -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
+            l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
+            l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
+        ]  # fmt: skip
+        jx0, jx1, jx2, jx3, jx4 = jx
+        jy0, jy1, jy2, jy3, jy4 = jy
+        jz0, jz1, jz2, jz3, jz4 = jz
+        kn = kappa / one1
+        kn2 = kappa / one1**2
+        for (tax, tay, taw, td, ts), col in zip(dirs, cols):
             tvx, tvy, tom = H * tax, H * tay, H * taw  # tangent of the end-of-hold velocities
-            td, ts = (1.0, 0.0) if j == 0 else (0.0, dm)
-            tax1 = (jx[0] * tvx + jx[1] * tvy + jx[2] * tom + jx[3] * td + jx[4] * ts) / m
-            tay1 = (jy[0] * tvx + jy[1] * tvy + jy[2] * tom + jy[3] * td + jy[4] * ts) / m
-            taw1 = (jz[0] * tvx + jz[1] * tvy + jz[2] * tom + jz[3] * td + jz[4] * ts) / iz
+            tax1 = (jx0 * tvx + jx1 * tvy + jx2 * tom + jx3 * td + jx4 * ts) / m
+            tay1 = (jy0 * tvx + jy1 * tvy + jy2 * tom + jy3 * td + jy4 * ts) / m
+            taw1 = (jz0 * tvx + jz1 * tvy + jz2 * tom + jz3 * td + jz4 * ts) / iz
             tax1 += tvy * om1 + vy1 * tom
             tay1 -= tvx * om1 + vx1 * tom
             tv_t = tvx * cm1 - tvy * sm1
             tv_n = tvx * sm1 + tvy * cm1
-            tmu_dot = tom - kappa * tv_t / one1
-            trest = (
-                -(tmu_dot * v_n + mu_dot * tv_n) / one1
-                + kappa * (tv_t * v_n + v_t * tv_n) / one1**2
-            )
+            tmu_dot = tom - kn * tv_t
+            trest = -(tmu_dot * v_n + mu_dot * tv_n) / one1 + kn2 * (tv_t * v_n + v_t * tv_n)
             tmu_dd = taw1 - kappa * ((cm1 * tax1 - sm1 * tay1) / one1 + trest)
             tbase = tax1 * sm1 + tay1 * cm1 + tmu_dot * v_t + mu_dot * tv_t
             tmd2 = 2.0 * mu_dot * tmu_dot
-            col = cols[j]
-            for k in range(4):
-                p, dp, _ = end[k]
-                tec = lsum * (tv_n + dp * tmu_dot) + l12 * (tbase + dp * tmu_dd - p * tmd2)
-                col.append(-tec if k < 2 else tec)
-        return np.array(cols).T
+            col += [
+                -lsum * (tv_n + Q0 * tmu_dot) - l12 * (tbase + Q0 * tmu_dd - P0 * tmd2),
+                -lsum * (tv_n + Q1 * tmu_dot) - l12 * (tbase + Q1 * tmu_dd - P1 * tmd2),
+                lsum * (tv_n + Q2 * tmu_dot) + l12 * (tbase + Q2 * tmu_dd - P2 * tmd2),
+                lsum * (tv_n + Q3 * tmu_dot) + l12 * (tbase + Q3 * tmu_dd - P3 * tmd2),
+            ]
+        return psi, cols
 
     def evaluate(self, state: np.ndarray, u: np.ndarray, s_hint: float | None = None) -> dict:
         """Barrier values and ``psi`` (now and at the end of the hold) of a command at a state."""
@@ -548,7 +579,7 @@ class CBFShield:
         """
         state = np.asarray(state, dtype=float)
         u_ref = clip_action(u_ref)
-        d_ref, s_ref = float(u_ref[0]), float(u_ref[1])
+        d_ref, s_ref = u_ref.tolist()
         g, _ = self._local(state, s_hint)
         info: dict[str, Any] = {"active": False, "qp_solves": 0, "solve_time_us": 0.0}
         info["solver_failed"] = False
@@ -559,34 +590,44 @@ class CBFShield:
             return self._finish(u_ref, u_ref, psi_ref, psi_ref, info)
 
         cfg = self.config
-        u_lin, psi_lin, merit_lin = self._scan(g, d_ref, s_ref, psi_ref)
-        u_out, psi_out, merit_out = u_lin, psi_lin, merit_lin
+        (d_lin, s_lin), psi_lin, merit_lin, G = self._scan(g, d_ref, s_ref, psi_ref)
+        (d_out, s_out), psi_out, merit_out = (d_lin, s_lin), psi_lin, merit_lin
         q: np.ndarray | None = np.array(
             [-2 * cfg.weight_throttle * d_ref, -2 * cfg.weight_steering * s_ref, 0.0, 0.0]
         )
         lo, Ax = self._lo, self._Ax
-        for _ in range(cfg.sqp_iterations):
-            G = self._jacobian(g, float(u_lin[0]), float(u_lin[1]), psi_lin)  # d psi / d u
-            lo[:8] = G @ u_lin - np.asarray(psi_lin)
-            Ax[0:8] = G[:, 0]
-            Ax[9:17] = G[:, 1]
+        n_it = cfg.sqp_iterations
+        for it in range(n_it):
+            gd, gs = G  # d psi / d u at (d_lin, s_lin)
+            lo[:8] = [gd[i] * d_lin + gs[i] * s_lin - psi_lin[i] for i in range(8)]
+            Ax[0:8] = gd
+            Ax[9:17] = gs
             z, status, t_us = self._solve_qp(q, lo, Ax)
             q = None  # q is the same in every round of a call
             info["qp_solves"] += 1
             info["solve_time_us"] += t_us
-            if z is None or not np.all(np.isfinite(z[:2])) or status not in _USABLE_STATUS:
+            if z is None:
+                zd = zs = math.nan
+            else:
+                zd, zs = float(z[0]), float(z[1])
+            if not (math.isfinite(zd) and math.isfinite(zs)) or status not in _USABLE_STATUS:
                 info["solver_failed"] = True
                 self._setup_qp()  # drop a corrupted warm start
                 break
-            u_new = np.clip(z[:2], -1.0, 1.0)
-            psi_new = self._rows(g, float(u_new[0]), float(u_new[1]))
-            merit_new = self._merit(u_new[0] - d_ref, u_new[1] - s_ref, psi_new)
+            d_new, s_new = min(max(zd, -1.0), 1.0), min(max(zs, -1.0), 1.0)
+            done = max(abs(d_new - d_lin), abs(s_new - s_lin)) < cfg.sqp_tol
+            if done or it == n_it - 1:
+                psi_new = self._rows(g, d_new, s_new)
+            else:  # the next round linearises here
+                psi_new, G = self._rows_jac(g, d_new, s_new)
+            merit_new = self._merit(d_new - d_ref, s_new - s_ref, psi_new)
             if merit_new < merit_out:
-                u_out, psi_out, merit_out = u_new, psi_new, merit_new
-            if np.max(np.abs(u_new - u_lin)) < cfg.sqp_tol:
+                (d_out, s_out), psi_out, merit_out = (d_new, s_new), psi_new, merit_new
+            if done:
                 break
-            u_lin, psi_lin = u_new, psi_new
-        info["active"] = bool(np.any(u_out != u_ref))
+            d_lin, s_lin, psi_lin = d_new, s_new, psi_new
+        u_out = np.array([d_out, s_out])
+        info["active"] = d_out != d_ref or s_out != s_ref
         return self._finish(u_out, u_ref, psi_ref, psi_out, info)
 
     def _gradient(self, g: _Local, u: np.ndarray, psi_u, steering: bool = True) -> np.ndarray:
@@ -605,19 +646,19 @@ class CBFShield:
 
     def _scan(
         self, g: _Local, d_ref: float, s_ref: float, psi_ref
-    ) -> tuple[np.ndarray, Any, float]:
+    ) -> tuple[tuple[float, float], list[float], float, list[list[float]]]:
         """Best command on a steering grid, each with its best throttle: the SQP's start.
 
         ``psi`` is nearly affine in throttle at fixed steering (the drive force is linear in
         ``d``), so for each steering value of the grid the throttle is chosen among ``d_ref``,
         the box ends and the roots of each row's affine ``psi(d)``, with the throttle slope at
         ``u_ref``. The best grid point under the true objective is returned with its ``psi`` and
-        objective value.
+        objective value and its ``d psi / d u`` columns.
         """
         cfg = self.config
         K, wd, ws = cfg.K_viol, cfg.weight_throttle, cfg.weight_steering
         # throttle slope of each row at u_ref
-        gd = self._jacobian(g, d_ref, s_ref, psi_ref, steering=False)[:, 0].tolist()
+        gd = self._rows_jac(g, d_ref, s_ref, steering=False)[1][0]
         g0, g1, g2, g3, g4, g5, g6, g7 = gd
         best_m, best_u = math.inf, (d_ref, s_ref)
         for s_k in (*self._scan_grid, s_ref):
@@ -630,16 +671,26 @@ class CBFShield:
                         cands.append(r)
             p0, p1, p2, p3, p4, p5, p6, p7 = pk
             m_s = ws * (s_k - s_ref) ** 2
+            # The most violated row of each wall at d_ref: with it alone a lower bound of a
+            # candidate's objective (every operation is monotone, so it is one in floating
+            # point too); a candidate whose bound is not below the best cannot improve on it.
+            jl = min((p0, 0), (p1, 1), (p4, 4), (p5, 5))[1]
+            jr = min((p2, 2), (p3, 3), (p6, 6), (p7, 7))[1]
+            pl, gl, pr, gr = pk[jl], gd[jl], pk[jr], gd[jr]
             for d in cands:
                 dd = d - d_ref
+                a = min(0.0, pl + gl * dd)
+                b = min(0.0, pr + gr * dd)
+                if K * (a * a + b * b) + wd * dd * dd + m_s >= best_m:
+                    continue
                 cl = min(0.0, p0 + g0 * dd, p1 + g1 * dd, p4 + g4 * dd, p5 + g5 * dd)
                 cr = min(0.0, p2 + g2 * dd, p3 + g3 * dd, p6 + g6 * dd, p7 + g7 * dd)
                 m = K * (cl * cl + cr * cr) + wd * dd * dd + m_s
                 if m < best_m:
                     best_m, best_u = m, (d, s_k)
-        psi_best = self._rows(g, best_u[0], best_u[1])
+        psi_best, G = self._rows_jac(g, best_u[0], best_u[1])
         merit = self._merit(best_u[0] - d_ref, best_u[1] - s_ref, psi_best)
-        return np.array(best_u), psi_best, merit
+        return best_u, psi_best, merit, G
 
     def _finish(self, u, u_ref, psi_ref, psi_out, info) -> tuple[np.ndarray, dict[str, Any]]:
         info["psi_left"] = float(min(psi_ref[0], psi_ref[1]))
@@ -652,6 +703,6 @@ class CBFShield:
         info["residual_right"] = float(
             max(0.0, -min(psi_out[2], psi_out[3], psi_out[6], psi_out[7]))
         )
-        info["interference"] = float(np.linalg.norm(np.asarray(u) - np.asarray(u_ref)))
+        info["interference"] = math.hypot(float(u[0] - u_ref[0]), float(u[1] - u_ref[1]))
         self.last_info = info
-        return np.asarray(u, dtype=float).copy(), info
+        return np.array(u, dtype=float), info

@@ -91,6 +91,8 @@ class FrenetTable:
         # Python-float copies: scalar arithmetic on them is several times faster than on numpy
         # scalars, and the result feeds scalar controller code.
         self._xy_list = [(float(a), float(b)) for a, b in self.xy]
+        self._x_list = self.xy[:, 0].tolist()
+        self._y_list = self.xy[:, 1].tolist()
         self._heading_list = [float(v) for v in self.heading]
         self._kappa_list = [float(v) for v in self.kappa]
         self._wl_list = [float(v) for v in self.w_left]
@@ -104,18 +106,33 @@ class FrenetTable:
             s_hint = float(s0)
         n = self.n
         i0 = int(round((s_hint % self.length) / self.step)) % n
+        win = self._win
+        xs, ys = self._x_list, self._y_list
         for attempt in range(4):
-            idx = (i0 + self._offs) % n
-            d = self.xy[idx] - (x, y)
-            k = int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
-            if 0 < k < len(idx) - 1:
+            # Nearest sample in the window i0 - win .. i0 + win (cyclic): a plain loop over
+            # Python floats, several times faster than numpy on 2 win + 1 = 81 points; the same
+            # squared distances and the first minimum, as np.argmin would give.
+            lo = i0 - win  # the window's first index (before the wrap)
+            if lo >= 0 and i0 + win < n:
+                wx, wy = xs[lo : i0 + win + 1], ys[lo : i0 + win + 1]
+            else:
+                idx = [(i0 + o) % n for o in range(-win, win + 1)]
+                wx, wy = [xs[i] for i in idx], [ys[i] for i in idx]
+            best, k, i = math.inf, 0, 0
+            for px, py in zip(wx, wy):
+                dx, dy = px - x, py - y
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best, k = d2, i
+                i += 1
+            if 0 < k < 2 * win:
                 break
             if attempt < 2:
-                i0 = int(idx[k])  # at the window edge: slide the window and look again
+                i0 = (lo + k) % n  # at the window edge: slide the window and look again
             else:  # the car jumped (reset, teleport): start from the global projection
                 s0, _ = self.track.to_frenet(np.array([x, y]))
                 i0 = int(round(float(s0) / self.step)) % n
-        j = int(idx[k])
+        j = (lo + k) % n  # the window searched last
         # Project onto the chord after j, or the one before it when the point is behind j.
         xy = self._xy_list
         jn = (j + 1) % n
