@@ -49,7 +49,7 @@ corners' offsets and their sines and cosines now and at the end of the hold (``e
 at the end of the hold are those of the Euler step, which do not depend on ``u``). A row set
 for one command then costs two :func:`~mjrace.vehicle.dynamics.body_forces` calls and a few
 dozen flops, with the very operations of the straightforward evaluation (the same bits). The
-derivatives ``d psi / d u`` are analytic (:func:`~mjrace.vehicle.dynamics.body_forces_jacobian`
+derivatives ``d psi / d u`` are analytic (:func:`~mjrace.vehicle.dynamics.body_forces_jvp`
 chained through the Euler step and the Frenet kinematics, forward mode in the two command
 directions) instead of finite differences. A user-supplied acceleration model, or
 ``reference=True``, uses the straightforward evaluation and one-sided finite differences
@@ -77,7 +77,7 @@ from mjrace.control.agent import clip_action
 from mjrace.control.cbf_config import CBFConfig
 from mjrace.control.frenet import FrenetTable, wrap_angle
 from mjrace.errors import ConfigError
-from mjrace.vehicle.dynamics import body_forces, body_forces_jacobian, model_coeffs
+from mjrace.vehicle.dynamics import body_forces, body_forces_jvp, model_coeffs
 
 # OSQP statuses whose x is usable: solved, solved inaccurate, max iterations reached.
 _USABLE_STATUS = (1, 2, 7)
@@ -383,56 +383,108 @@ class CBFShield:
             dp = a * cm1 - b * sm1
             h = g.w_left - (e1 + p) if k < 2 else g.w_right + (e1 + p)
             end.append((p, dp, h))
-        self._pc = (
-            g.vx, g.vy, g.om, kappa, l12, lsum, H,
-            sm, cm, one_m, rest, mu_dot * v_t, tuple(now),
-            sm1, cm1, one1, tuple(end),
-        )  # fmt: skip
         c = self._coeffs
-        self._pf = (  # the same, flat, for _rows
+        self._pf = (
             c, c[0], c[1], self._delta_max, g.vx, g.vy, g.om, kappa, l12, lsum, H,
             sm, cm, one_m, rest, mu_dot * v_t, *now[0], *now[1], *now[2], *now[3],
             sm1, cm1, one1, *end[0], *end[1], *end[2], *end[3],
         )  # fmt: skip
+        # The current state's share of body_forces (the rear tire, resistances, front slip
+        # angle without steering): the same operations, in the dynamic range only.
+        (_, _, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, _, _, _, vroll,
+         vlim, vl0, vlinv) = c  # fmt: skip
+        vx, vy, om = g.vx, g.vy, g.om
+        speed = abs(vx)
+        if speed >= vkin:
+            fry = dr * math.sin(cr * math.atan(br * math.atan((om * lr - vy) / speed)))
+            self._f0: tuple | None = (
+                cm1 - cm2 * vx,  # drive per unit throttle
+                vx if speed > vl0 else 0.0,  # limiter acts when d * this > 0
+                max(0.0, (vlim - speed) * vlinv),
+                croll * math.tanh(vx / vroll),
+                cd * vx * abs(vx),
+                vx >= 0.0,
+                math.atan((om * lf + vy) / speed),
+                fry, fry * lr, lf, bf, cf, df,
+            )  # fmt: skip
+        else:
+            self._f0 = None
+
+    def _forces0(self, d: float, delta: float) -> tuple[float, float, float]:
+        """body_forces at the current state (prepared by :meth:`_prepare`), same bits."""
+        f0 = self._f0
+        if f0 is None:
+            vx, vy, om = self._pf[4:7]
+            return body_forces(self._coeffs, vx, vy, om, d, delta)
+        cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
+        drive = cmv * d
+        if d * lim_vx > 0.0:
+            drive *= limf
+        frx = drive - roll - drag
+        af = (delta if fwd else -delta) - atq
+        ffy = df * math.sin(cf * math.atan(bf * af))
+        cosd = math.cos(delta)
+        return frx - ffy * math.sin(delta), fry + ffy * cosd, ffy * lf * cosd - frylr
 
     def _rows(self, g: _Local, d: float, s: float) -> list[float]:
         """The 8 ``psi`` rows for command ``(d, s)``: :meth:`_evaluate`'s values, from
         :meth:`_prepare`'s per-call part (built-in model), else :meth:`_evaluate` itself."""
         if not self._analytic:
             return self._evaluate(g, d, s)
+        return self._rows_many(d, (s,))[0]
+
+    def _rows_many(self, d: float, steering: tuple[float, ...]) -> list[list[float]]:
+        """:meth:`_rows` for throttle ``d`` and each steering value (built-in model)."""
         (c, m, iz, dmax, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
          q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
          sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
         # Unrolled over the corners (L1 L2 R1 R2): per corner q = p'(mu), r = p mu'^2,
         # t = lsum e_c', h; at the end of the hold P = p, Q = p', H = h.
-        delta = s * dmax
-        fx, fy, mz = body_forces(c, vx, vy, om, d, delta)
-        ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
-        mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
-        base = ax * sm + ay * cm + mdvt
-        n0 = -l12 * (base + q0 * mu_dd - r0) - t0 + h0
-        n1 = -l12 * (base + q1 * mu_dd - r1) - t1 + h1
-        n2 = l12 * (base + q2 * mu_dd - r2) + t2 + h2
-        n3 = l12 * (base + q3 * mu_dd - r3) + t3 + h3
-        if H <= 0.0:
-            return [n0, n1, n2, n3, n0, n1, n2, n3]
-        vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
-        fx, fy, mz = body_forces(c, vx1, vy1, om1, d, delta)
-        ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
-        v_t = vx1 * cm1 - vy1 * sm1
-        v_n = vx1 * sm1 + vy1 * cm1
-        mu_dot = om1 - kappa * v_t / one1
-        rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
-        mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
-        base = ax * sm1 + ay * cm1 + mu_dot * v_t
-        md2 = mu_dot * mu_dot
-        return [
-            n0, n1, n2, n3,
-            -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
-            -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
-            l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
-            l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
-        ]  # fmt: skip
+        f0 = self._f0
+        if f0 is not None:  # the current state's drive force does not depend on steering
+            cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
+            drive = cmv * d
+            if d * lim_vx > 0.0:
+                drive *= limf
+            frx = drive - roll - drag
+        sin, cos, atan = math.sin, math.cos, math.atan
+        out = []
+        for s in steering:
+            delta = s * dmax
+            if f0 is None:
+                fx, fy, mz = body_forces(c, vx, vy, om, d, delta)
+            else:  # _forces0, inline
+                ffy = df * sin(cf * atan(bf * ((delta if fwd else -delta) - atq)))
+                cosd = cos(delta)
+                fx, fy, mz = frx - ffy * sin(delta), fry + ffy * cosd, ffy * lf * cosd - frylr
+            ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
+            mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
+            base = ax * sm + ay * cm + mdvt
+            n0 = -l12 * (base + q0 * mu_dd - r0) - t0 + h0
+            n1 = -l12 * (base + q1 * mu_dd - r1) - t1 + h1
+            n2 = l12 * (base + q2 * mu_dd - r2) + t2 + h2
+            n3 = l12 * (base + q3 * mu_dd - r3) + t3 + h3
+            if H <= 0.0:
+                out.append([n0, n1, n2, n3, n0, n1, n2, n3])
+                continue
+            vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
+            fx, fy, mz = body_forces(c, vx1, vy1, om1, d, delta)
+            ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
+            v_t = vx1 * cm1 - vy1 * sm1
+            v_n = vx1 * sm1 + vy1 * cm1
+            mu_dot = om1 - kappa * v_t / one1
+            rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
+            mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
+            base = ax * sm1 + ay * cm1 + mu_dot * v_t
+            md2 = mu_dot * mu_dot
+            out.append([
+                n0, n1, n2, n3,
+                -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
+                -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
+                l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
+                l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
+            ])  # fmt: skip
+        return out
 
     def _rows_jac(
         self, g: _Local, d: float, s: float, steering: bool = True
@@ -441,7 +493,7 @@ class CBFShield:
         ``(d, s)``: ``(psi, [column_d, column_s])``, each column the 8 rows.
 
         Built-in model: analytic, forward mode in the command directions through
-        :func:`~mjrace.vehicle.dynamics.body_forces_jacobian`, the Euler step of the hold and
+        :func:`~mjrace.vehicle.dynamics.body_forces_jvp`, the Euler step of the hold and
         the Frenet kinematics (``psi`` with the same bits as :meth:`_rows`). Otherwise
         :meth:`_evaluate` and :meth:`_gradient`'s finite differences.
         """
@@ -453,7 +505,8 @@ class CBFShield:
          q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
          sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
         delta = s * dm
-        (fx, fy, mz), (jx, jy, jz) = body_forces_jacobian(c, vx, vy, om, d, delta)
+        dirs = ((0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 0.0, dm))
+        (fx, fy, mz), tf = body_forces_jvp(c, vx, vy, om, d, delta, dirs if steering else dirs[:1])
         ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
         mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
         base = ax * sm + ay * cm + mdvt
@@ -464,11 +517,9 @@ class CBFShield:
             l12 * (base + q3 * mu_dd - r3) + t3 + h3,
         ]
         # tangents of (vx', vy', omega') now, per command direction (throttle, steering)
-        dirs = [(jx[3] / m, jy[3] / m, jz[3] / iz, 1.0, 0.0)]
-        if steering:
-            dirs.append((jx[4] * dm / m, jy[4] * dm / m, jz[4] * dm / iz, 0.0, dm))
+        t0 = [(tfx / m, tfy / m, tmz / iz) for tfx, tfy, tmz in tf]
         cols: list[list[float]] = []
-        for tax, tay, taw, _, _ in dirs:
+        for tax, tay, taw in t0:
             tmu_dd = taw - kappa * (cm * tax - sm * tay) / one_m
             tbase = tax * sm + tay * cm
             cols.append([
@@ -478,7 +529,11 @@ class CBFShield:
         if H <= 0.0:
             return psi + psi, [col + col for col in cols]
         vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
-        (fx, fy, mz), (jx, jy, jz) = body_forces_jacobian(c, vx1, vy1, om1, d, delta)
+        # tangents of the end-of-hold velocities and the command, per direction
+        t1 = [
+            (H * tax, H * tay, H * taw, d0[3], d0[4]) for (tax, tay, taw), d0 in zip(t0, dirs)
+        ]
+        (fx, fy, mz), tf = body_forces_jvp(c, vx1, vy1, om1, d, delta, t1)
         ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
         v_t = vx1 * cm1 - vy1 * sm1
         v_n = vx1 * sm1 + vy1 * cm1
@@ -493,16 +548,12 @@ class CBFShield:
             l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
             l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
         ]  # fmt: skip
-        jx0, jx1, jx2, jx3, jx4 = jx
-        jy0, jy1, jy2, jy3, jy4 = jy
-        jz0, jz1, jz2, jz3, jz4 = jz
         kn = kappa / one1
         kn2 = kappa / one1**2
-        for (tax, tay, taw, td, ts), col in zip(dirs, cols):
-            tvx, tvy, tom = H * tax, H * tay, H * taw  # tangent of the end-of-hold velocities
-            tax1 = (jx0 * tvx + jx1 * tvy + jx2 * tom + jx3 * td + jx4 * ts) / m
-            tay1 = (jy0 * tvx + jy1 * tvy + jy2 * tom + jy3 * td + jy4 * ts) / m
-            taw1 = (jz0 * tvx + jz1 * tvy + jz2 * tom + jz3 * td + jz4 * ts) / iz
+        for (tvx, tvy, tom, _, _), (tfx, tfy, tmz), col in zip(t1, tf, cols):
+            tax1 = tfx / m
+            tay1 = tfy / m
+            taw1 = tmz / iz
             tax1 += tvy * om1 + vy1 * tom
             tay1 -= tvx * om1 + vx1 * tom
             tv_t = tvx * cm1 - tvy * sm1
@@ -660,28 +711,55 @@ class CBFShield:
         # throttle slope of each row at u_ref
         gd = self._rows_jac(g, d_ref, s_ref, steering=False)[1][0]
         g0, g1, g2, g3, g4, g5, g6, g7 = gd
+        slopes = [(i, gd[i]) for i in range(8) if abs(gd[i]) > 1e-12]
         best_m, best_u = math.inf, (d_ref, s_ref)
-        for s_k in (*self._scan_grid, s_ref):
-            pk = psi_ref if s_k == s_ref else self._rows(g, d_ref, s_k)
+        grid = self._scan_grid
+        # s_ref last, unless on the grid: a repeated steering value cannot improve
+        steer = grid if s_ref in grid else (*grid, s_ref)
+        others = tuple(s_k for s_k in steer if s_k != s_ref)
+        if self._analytic:
+            rows = iter(self._rows_many(d_ref, others))
+        else:
+            rows = iter([self._evaluate(g, d_ref, s_k) for s_k in others])
+        for s_k in steer:
+            pk = psi_ref if s_k == s_ref else next(rows)
+            # Candidates in order: d_ref, the box ends, the root of each violated row (a
+            # repeated candidate has the same objective and cannot replace the first).
             cands = [d_ref, -1.0, 1.0]
-            for i in range(8):
-                if pk[i] < 0.0 and abs(gd[i]) > 1e-12:
-                    r = min(max(d_ref - pk[i] / gd[i], -1.0), 1.0)
-                    if r not in cands:  # a repeated candidate has the same value: cannot win
-                        cands.append(r)
+            for i, gi in slopes:
+                p = pk[i]
+                if p < 0.0:
+                    r = d_ref - p / gi
+                    cands.append(-1.0 if r < -1.0 else (1.0 if r > 1.0 else r))
             p0, p1, p2, p3, p4, p5, p6, p7 = pk
             m_s = ws * (s_k - s_ref) ** 2
-            # The most violated row of each wall at d_ref: with it alone a lower bound of a
-            # candidate's objective (every operation is monotone, so it is one in floating
-            # point too); a candidate whose bound is not below the best cannot improve on it.
-            jl = min((p0, 0), (p1, 1), (p4, 4), (p5, 5))[1]
-            jr = min((p2, 2), (p3, 3), (p6, 6), (p7, 7))[1]
-            pl, gl, pr, gr = pk[jl], gd[jl], pk[jr], gd[jr]
+            # The most violated row of each wall at d_ref gives a lower bound of a candidate's
+            # objective: the same expression with fewer rows, every operation monotone, so a
+            # bound in floating point too. A candidate whose bound is not below the best
+            # objective so far cannot replace it and is skipped.
+            if p0 <= p1 and p0 <= p4 and p0 <= p5:
+                pl, gl = p0, g0
+            elif p1 <= p4 and p1 <= p5:
+                pl, gl = p1, g1
+            elif p4 <= p5:
+                pl, gl = p4, g4
+            else:
+                pl, gl = p5, g5
+            if p2 <= p3 and p2 <= p6 and p2 <= p7:
+                pr, gr = p2, g2
+            elif p3 <= p6 and p3 <= p7:
+                pr, gr = p3, g3
+            elif p6 <= p7:
+                pr, gr = p6, g6
+            else:
+                pr, gr = p7, g7
             for d in cands:
                 dd = d - d_ref
-                a = min(0.0, pl + gl * dd)
-                b = min(0.0, pr + gr * dd)
-                if K * (a * a + b * b) + wd * dd * dd + m_s >= best_m:
+                a = pl + gl * dd
+                b = pr + gr * dd
+                a2 = a * a if a < 0.0 else 0.0
+                b2 = b * b if b < 0.0 else 0.0
+                if K * (a2 + b2) + wd * dd * dd + m_s >= best_m:
                     continue
                 cl = min(0.0, p0 + g0 * dd, p1 + g1 * dd, p4 + g4 * dd, p5 + g5 * dd)
                 cr = min(0.0, p2 + g2 * dd, p3 + g3 * dd, p6 + g6 * dd, p7 + g7 * dd)

@@ -229,6 +229,83 @@ def body_forces_jacobian(
     return (fx, fy, mz), (jx, jy, jz)
 
 
+def body_forces_jvp(
+    c: Coeffs,
+    vx: float,
+    vy: float,
+    w: float,
+    d: float,
+    delta: float,
+    tangents: tuple[tuple[float, float, float, float, float], ...],
+    d_side: float = 1.0,
+) -> tuple[tuple[float, float, float], list[tuple[float, float, float]]]:
+    """:func:`body_forces` and its directional derivatives (forward mode).
+
+    ``tangents`` are directions ``(dvx, dvy, domega, dd, ddelta)``; returns the forces (the
+    same bits as :func:`body_forces`) and, per direction, ``(dF_x, dF_y, dM_z)`` = the
+    Jacobian of :func:`body_forces_jacobian` times the direction, with its one-sided
+    conventions. Cheaper than the full Jacobian for one or two directions; outside the
+    dynamic range (``|vx| < v_kin``) it contracts :func:`body_forces_jacobian`.
+    """
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll,
+     vlim, vl0, vlinv) = c  # fmt: skip
+    speed = abs(vx)
+    if speed < vkin:
+        f, (jx, jy, jz) = body_forces_jacobian(c, vx, vy, w, d, delta, d_side)
+        out = []
+        for t in tangents:
+            out.append((
+                jx[0] * t[0] + jx[1] * t[1] + jx[2] * t[2] + jx[3] * t[3] + jx[4] * t[4],
+                jy[0] * t[0] + jy[1] * t[1] + jy[2] * t[2] + jy[3] * t[3] + jy[4] * t[4],
+                jz[0] * t[0] + jz[1] * t[1] + jz[2] * t[2] + jz[3] * t[3] + jz[4] * t[4],
+            ))  # fmt: skip
+        return f, out
+    sg = 1.0 if vx >= 0.0 else -1.0
+    cmv = cm1 - cm2 * vx
+    drive = cmv * d
+    drive_vx = -cm2 * d
+    drive_d = cmv
+    if speed > vl0 and (d if d != 0.0 else d_side) * vx > 0.0:
+        raw = (vlim - speed) * vlinv
+        if raw > 0.0:
+            drive_vx = drive_vx * raw - drive * vlinv * sg
+            drive_d = cmv * raw
+            drive *= raw
+        else:
+            drive = drive_vx = drive_d = 0.0
+    th = _tanh(vx / vroll)
+    frx = drive - croll * th - cd * vx * abs(vx)
+    frx_vx = drive_vx - croll * (1.0 - th * th) / vroll - 2.0 * cd * speed
+    sd = delta if vx >= 0.0 else -delta
+    inv = 1.0 / speed
+    qf = (w * lf + vy) / speed
+    qr = (w * lr - vy) / speed
+    af = sd - _atan(qf)
+    ar = _atan(qr)
+    xf, xr = bf * af, br * ar
+    inf_, inr = cf * _atan(xf), cr * _atan(xr)
+    ffy = df * _sin(inf_)
+    fry = dr * _sin(inr)
+    # d ffy / d af, d fry / d ar, with the slip-angle factors 1 / (1 + q^2) / |vx|
+    ffy_a = df * _cos(inf_) * cf * bf / (1.0 + xf * xf)
+    fry_a = dr * _cos(inr) * cr * br / (1.0 + xr * xr)
+    kf = inv / (1.0 + qf * qf)
+    kr = inv / (1.0 + qr * qr)
+    sdl = _sin(delta)
+    cosd = _cos(delta)
+    out = []
+    for tvx, tvy, tw, td, tdl in tangents:
+        t_ffy = ffy_a * (sg * tdl - kf * (tvy + lf * tw - qf * sg * tvx))
+        t_fry = fry_a * kr * (lr * tw - tvy - qr * sg * tvx)
+        t_frx = frx_vx * tvx + drive_d * td
+        out.append((
+            t_frx - sdl * t_ffy - ffy * cosd * tdl,
+            t_fry + cosd * t_ffy - ffy * sdl * tdl,
+            lf * (cosd * t_ffy - ffy * sdl * tdl) - lr * t_fry,
+        ))  # fmt: skip
+    return (frx - ffy * sdl, fry + ffy * cosd, ffy * lf * cosd - fry * lr), out
+
+
 def _body_forces_np(
     c: Coeffs, vx: np.ndarray, vy: np.ndarray, w: np.ndarray, d: np.ndarray, delta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
