@@ -506,7 +506,29 @@ class CBFShield:
          sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
         delta = s * dm
         dirs = ((0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 0.0, dm))
-        (fx, fy, mz), tf = body_forces_jvp(c, vx, vy, om, d, delta, dirs if steering else dirs[:1])
+        f0 = self._f0
+        if f0 is None:
+            (fx, fy, mz), tf = body_forces_jvp(
+                c, vx, vy, om, d, delta, dirs if steering else dirs[:1]
+            )
+        else:  # _forces0 and its derivatives in d and delta (body_forces_jvp's, specialised)
+            cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
+            drive = cmv * d
+            drive_d = cmv
+            if (d if d != 0.0 else 1.0) * lim_vx > 0.0:
+                drive *= limf
+                drive_d = cmv * limf
+            xf = bf * ((delta if fwd else -delta) - atq)
+            inf_ = cf * math.atan(xf)
+            ffy = df * math.sin(inf_)
+            sdl, cosd = math.sin(delta), math.cos(delta)
+            frx = drive - roll - drag
+            fx, fy, mz = frx - ffy * sdl, fry + ffy * cosd, ffy * lf * cosd - frylr
+            tf = [(drive_d, 0.0, 0.0)]
+            if steering:
+                t_ffy = df * math.cos(inf_) * cf * bf / (1.0 + xf * xf) * (dm if fwd else -dm)
+                t_fy = cosd * t_ffy - ffy * sdl * dm
+                tf.append((-sdl * t_ffy - ffy * cosd * dm, t_fy, lf * t_fy))
         ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
         mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
         base = ax * sm + ay * cm + mdvt
@@ -517,9 +539,9 @@ class CBFShield:
             l12 * (base + q3 * mu_dd - r3) + t3 + h3,
         ]
         # tangents of (vx', vy', omega') now, per command direction (throttle, steering)
-        t0 = [(tfx / m, tfy / m, tmz / iz) for tfx, tfy, tmz in tf]
+        ta0 = [(tfx / m, tfy / m, tmz / iz) for tfx, tfy, tmz in tf]
         cols: list[list[float]] = []
-        for tax, tay, taw in t0:
+        for tax, tay, taw in ta0:
             tmu_dd = taw - kappa * (cm * tax - sm * tay) / one_m
             tbase = tax * sm + tay * cm
             cols.append([
@@ -531,7 +553,7 @@ class CBFShield:
         vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
         # tangents of the end-of-hold velocities and the command, per direction
         t1 = [
-            (H * tax, H * tay, H * taw, d0[3], d0[4]) for (tax, tay, taw), d0 in zip(t0, dirs)
+            (H * tax, H * tay, H * taw, d0[3], d0[4]) for (tax, tay, taw), d0 in zip(ta0, dirs)
         ]
         (fx, fy, mz), tf = body_forces_jvp(c, vx1, vy1, om1, d, delta, t1)
         ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
@@ -629,8 +651,10 @@ class CBFShield:
             (OSQP's own solve time summed over the rounds) and ``solver_failed``.
         """
         state = np.asarray(state, dtype=float)
-        u_ref = clip_action(u_ref)
-        d_ref, s_ref = u_ref.tolist()
+        d_ref, s_ref = np.asarray(u_ref, dtype=float).reshape(2).tolist()
+        d_ref = min(max(d_ref, -1.0), 1.0)  # clip_action, in Python floats
+        s_ref = min(max(s_ref, -1.0), 1.0)
+        u_ref = np.array([d_ref, s_ref])
         g, _ = self._local(state, s_hint)
         info: dict[str, Any] = {"active": False, "qp_solves": 0, "solve_time_us": 0.0}
         info["solver_failed"] = False
@@ -648,6 +672,7 @@ class CBFShield:
         )
         lo, Ax = self._lo, self._Ax
         n_it = cfg.sqp_iterations
+        K, wd, ws = cfg.K_viol, cfg.weight_throttle, cfg.weight_steering
         for it in range(n_it):
             gd, gs = G  # d psi / d u at (d_lin, s_lin)
             lo[:8] = [gd[i] * d_lin + gs[i] * s_lin - psi_lin[i] for i in range(8)]
@@ -671,7 +696,10 @@ class CBFShield:
                 psi_new = self._rows(g, d_new, s_new)
             else:  # the next round linearises here
                 psi_new, G = self._rows_jac(g, d_new, s_new)
-            merit_new = self._merit(d_new - d_ref, s_new - s_ref, psi_new)
+            dd, ds = d_new - d_ref, s_new - s_ref
+            cl = min(psi_new[0], psi_new[1], psi_new[4], psi_new[5], 0.0)  # _merit, inline
+            cr = min(psi_new[2], psi_new[3], psi_new[6], psi_new[7], 0.0)
+            merit_new = K * (cl * cl + cr * cr) + wd * dd * dd + ws * ds * ds
             if merit_new < merit_out:
                 (d_out, s_out), psi_out, merit_out = (d_new, s_new), psi_new, merit_new
             if done:
