@@ -1,7 +1,11 @@
 """Benchmark of the CBF shield: OSQP solve time per filter call and the full call time.
 
 Drives a car at the wall (full throttle, full lock) on a long stadium oval with the shield on,
-so most calls solve the QP, and also times calls with a safe command (no QP). Prints JSON.
+so most calls solve the QP, and also times calls with a safe command (no QP). Every call is
+also timed, on the same state, with a second shield on the reference method
+(``CBFShield(reference=True)``: the straightforward row evaluation and finite-difference
+linearisation the fast path replaced), and the largest command difference between the two is
+reported. Prints JSON.
 
     python bench/cbf.py [--steps N]
 """
@@ -43,15 +47,23 @@ def main() -> None:
     args = ap.parse_args()
     track, car = stadium(), load_car("h2h")
     shield = CBFShield(track, car, CBFConfig(), control_dt=0.02, tire_t_s_init=1.0)
+    ref = CBFShield(track, car, CBFConfig(), control_dt=0.02, tire_t_s_init=1.0, reference=True)
     solve_us, qp_call_us, per_solve_us, safe_us, n_solves = [], [], [], [], []
+    ref_qp_us, ref_safe_us, du_max = [], [], 0.0
     for e0, mu, v, side in [(0.0, 0.0, 8.0, 1), (1.5, 0.3, 12.0, 1), (-1.5, -0.3, 5.0, -1)]:
         p = track.to_cartesian(10.0, e0)
         st = np.array([p[0], p[1], float(track.heading(10.0)) + mu, v, 0.0, 0.0])
         shield.reset()
+        ref.reset()
         for _ in range(args.steps):
             t0 = time.perf_counter()
             u, info = shield.filter(st, np.array([1.0, float(side)]))
             dt_us = (time.perf_counter() - t0) * 1e6
+            t0 = time.perf_counter()
+            u_r, info_r = ref.filter(st, np.array([1.0, float(side)]))
+            if info_r["qp_solves"]:
+                ref_qp_us.append((time.perf_counter() - t0) * 1e6)
+            du_max = max(du_max, float(np.max(np.abs(u - u_r))))
             if info["qp_solves"]:
                 qp_call_us.append(dt_us)
                 solve_us.append(info["solve_time_us"])
@@ -65,6 +77,9 @@ def main() -> None:
         t0 = time.perf_counter()
         shield.filter(st, np.array([0.3, 0.0]))
         safe_us.append((time.perf_counter() - t0) * 1e6)
+        t0 = time.perf_counter()
+        ref.filter(st, np.array([0.3, 0.0]))
+        ref_safe_us.append((time.perf_counter() - t0) * 1e6)
     out = {
         "benchmark": "cbf",
         "calls_with_qp": len(solve_us),
@@ -73,6 +88,12 @@ def main() -> None:
         "mean_qp_solves_per_call": float(np.mean(n_solves)),
         "median_filter_call_us_with_qp": float(np.median(qp_call_us)),
         "median_filter_call_us_safe_command": float(np.median(safe_us)),
+        "reference_median_filter_call_us_with_qp": float(np.median(ref_qp_us)),
+        "reference_median_filter_call_us_safe_command": float(np.median(ref_safe_us)),
+        "ratio_with_qp_new_over_reference": float(np.median(qp_call_us) / np.median(ref_qp_us)),
+        "max_command_difference_to_reference": du_max,
+        "target_filter_call_us_with_qp": 200.0,
+        "meets_filter_target": bool(np.median(qp_call_us) <= 200.0),
         "target_osqp_solve_us": 100.0,
         "meets_target": bool(np.median(solve_us) <= 100.0),
     }

@@ -202,3 +202,175 @@ def test_shielded_agent_wraps_any_agent(world, track):
         world.step(u[None])
         assert not wall_contact(world)
     assert interfered > 0
+
+
+# ---------------------------------------------------------------- fast path vs reference
+def _random_cases(track, n: int, seed: int):
+    """States and commands over the whole track: offsets up to the walls, heading errors,
+    speeds from the kinematic blend to 25 m/s, and commands biased towards the nearer wall
+    (so that about half need a QP), plus the bench's wall-bound starts."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        s = float(rng.uniform(0.0, track.length))
+        w = float(min(track.width_left(s), track.width_right(s)))
+        e = float(rng.uniform(-0.8, 0.8) * w)
+        mu = float(rng.uniform(-0.5, 0.5))
+        v = float(rng.choice([rng.uniform(1.0, 4.0), rng.uniform(4.0, 25.0)]))
+        p = track.to_cartesian(s, e)
+        st = np.array(
+            [p[0], p[1], float(track.heading(s)) + mu, v, rng.normal() * 0.3, rng.normal() * 0.5]
+        )
+        side = 1.0 if e + 2.0 * mu > 0 else -1.0
+        if rng.random() < 0.5:
+            u = np.array([rng.uniform(0.3, 1.0), side * rng.uniform(0.5, 1.0)])
+        else:
+            u = rng.uniform(-1.0, 1.0, 2)
+        out.append((s, st, u))
+    for e0, mu, v, side in [(0.0, 0.0, 8.0, 1), (1.5, 0.3, 12.0, 1), (-1.5, -0.3, 5.0, -1)]:
+        out.append((10.0, state_at(track, 10.0, e0, mu, v), np.array([1.0, float(side)])))
+    return out
+
+
+def _registry_track():
+    from mjrace.tracks import get_track
+
+    return get_track("paper16-cw-steep-3")
+
+
+@pytest.mark.parametrize("which", ["stadium", "paper16-cw-steep-3"])
+@pytest.mark.parametrize("t_s", [0.0, 0.5])
+def test_fast_path_matches_the_reference_method(track, car, which, t_s):
+    """The analytic path (prepared rows, analytic derivatives, OSQP's solver object) against
+    ``reference=True`` (the straightforward evaluation and finite differences of before).
+
+    * psi rows: the same operations, so equal to round-off (checked to 1e-9).
+    * Derivatives: analytic = the limit of the finite differences; against a 1e-6 step they
+      agree to 1e-4 (relative to the row's scale), against the default 1e-3 step they differ
+      by O(fd_step) times the curvature of psi in u (observed up to ~3 % on the steering
+      column at the end of the hold), which is why commands are not bit-identical.
+    * Commands from a fresh shield: the QP's solution moves with its constraint matrix, so
+      the commands differ by O(fd_step) as well: observed <= 1.4e-3 on these cases; the check
+      allows 5 fd_step (5e-3). Safety (the residual violation of the returned command): as
+      often better as worse, by at most 1.4e-3 m in a case (allowed 2 fd_step), and the sum
+      over all cases within 1 mm of the reference's (observed within 0.3 mm).
+    """
+    trk = track if which == "stadium" else _registry_track()
+    tire = 1.0 if t_s == 0.0 else 0.5
+    fast = CBFShield(trk, car, CBFConfig(), control_dt=0.02, t_s_init=t_s, tire_t_s_init=tire)
+    ref = CBFShield(
+        trk, car, CBFConfig(), control_dt=0.02, t_s_init=t_s, tire_t_s_init=tire, reference=True
+    )
+    fine = CBFShield(
+        trk,
+        car,
+        CBFConfig(fd_step=1e-6),
+        control_dt=0.02,
+        t_s_init=t_s,
+        tire_t_s_init=tire,
+        reference=True,
+    )
+    rng = np.random.default_rng(7)
+    n_qp, du, res_f, res_r = 0, [], [], []
+    for s, st, u in _random_cases(trk, 150, seed=3 if which == "stadium" else 4):
+        # rows and derivatives at the command and at a random one
+        g, _ = fast._local(st, s)
+        fast._setup_call(g)
+        for d, sv in (tuple(u), tuple(rng.uniform(-1.0, 1.0, 2))):
+            psi_ref = ref._evaluate(g, d, sv)
+            assert np.allclose(fast._rows(g, d, sv), psi_ref, rtol=0.0, atol=1e-9)
+            psi, cols = fast._rows_jac(g, d, sv)
+            assert np.allclose(psi, psi_ref, rtol=0.0, atol=1e-9)
+            G = np.array(cols).T
+            G_fine = fine._gradient(g, np.array([d, sv]), fine._evaluate(g, d, sv))
+            scale = 1.0 + np.abs(G_fine)
+            # the 1e-6 step itself carries ~1e-5 relative round-off and may straddle a kink
+            assert np.max(np.abs(G - G_fine) / scale) < 1e-4, (st, d, sv)
+        # filtered commands from fresh shields
+        fast.reset()
+        ref.reset()
+        u_f, i_f = fast.filter(st, u, s_hint=s)
+        u_r, i_r = ref.filter(st, u, s_hint=s)
+        assert i_f["qp_solves"] == 0 or i_r["qp_solves"] > 0
+        if i_r["qp_solves"]:
+            n_qp += 1
+        for k in ("violation_left", "violation_right", "h_left", "h_right"):
+            assert i_f[k] == pytest.approx(i_r[k], abs=1e-9)
+        du.append(float(np.max(np.abs(u_f - u_r))))
+        for k in ("residual_left", "residual_right"):
+            res_f.append(i_f[k])
+            res_r.append(i_r[k])
+            # the residual moves with the command's O(fd_step) difference, either way
+            assert i_f[k] <= i_r[k] + 2 * CBFConfig().fd_step, (st, u, i_f[k], i_r[k])
+    assert n_qp >= 20  # the sample exercises the QP
+    assert max(du) <= 5 * CBFConfig().fd_step, max(du)
+    # not worse overall: the summed residual (some 300 values, ~5-40 m in all) within 1 mm
+    assert sum(res_f) <= sum(res_r) + 1e-3, (sum(res_f), sum(res_r))
+
+
+def test_body_forces_derivatives_match_finite_differences(car):
+    from mjrace.vehicle import load_car
+    from mjrace.vehicle.dynamics import (
+        body_forces,
+        body_forces_jacobian,
+        body_forces_jvp,
+        model_coeffs,
+    )
+
+    rng = np.random.default_rng(0)
+    for params in (car, load_car("formula")):
+        kinks = [params.v_kin, params.v_kin_min, params.v_limit]
+        for t_s in (0.0, 1.0):
+            c = model_coeffs(params, t_s)
+            for _ in range(300):
+                vx = float(rng.choice([rng.uniform(-25.0, 25.0), rng.uniform(0.5, 6.0)]))
+                if min(abs(abs(vx) - k) for k in kinks) < 1e-3:
+                    continue
+                x = [vx, float(rng.normal()), float(rng.normal()),
+                     float(rng.uniform(-1.0, 1.0)), float(rng.uniform(-1, 1) * params.delta_max)]  # fmt: skip
+                if abs(x[3]) < 1e-3:
+                    continue
+                f, J = body_forces_jacobian(c, *x)
+                assert f == body_forces(c, *x)  # the same bits
+                tangents = (tuple(rng.normal(size=5)), tuple(rng.normal(size=5)))
+                f2, T = body_forces_jvp(c, *x, tangents)
+                assert f2 == f
+                Jn = np.array(J)
+                np.testing.assert_allclose(
+                    np.array(T), (Jn @ np.array(tangents).T).T, rtol=1e-9, atol=1e-9
+                )
+                for j in range(5):
+                    h = 1e-6 * max(1.0, abs(x[j]))
+                    xp, xm = list(x), list(x)
+                    xp[j] += h
+                    xm[j] -= h
+                    fd = (np.array(body_forces(c, *xp)) - np.array(body_forces(c, *xm))) / (2 * h)
+                    np.testing.assert_allclose(Jn[:, j], fd, rtol=1e-4, atol=1e-3 * (1 + abs(fd).max()))
+
+
+def test_user_acceleration_model_uses_the_reference_method(track, car):
+    """A user model gets the finite-difference path and the same commands as reference=True
+    with the built-in model it wraps."""
+    from mjrace.vehicle.dynamics import accelerations
+
+    user = CBFShield(track, car, CBFConfig(), accelerations=accelerations, tire_t_s_init=1.0)
+    ref = CBFShield(track, car, CBFConfig(), tire_t_s_init=1.0, reference=True)
+    assert not user._analytic and not ref._analytic
+    st = state_at(track, 20.0, 1.5, 0.3, 10.0)
+    u_a, i_a = user.filter(st, np.array([1.0, 1.0]))
+    u_b, i_b = ref.filter(st, np.array([1.0, 1.0]))
+    assert i_a["qp_solves"] > 0
+    np.testing.assert_allclose(u_a, u_b, atol=1e-9)
+
+
+def test_shield_is_deterministic(track, car):
+    st = state_at(track, 20.0, 1.5, 0.3, 10.0)
+    outs = []
+    for _ in range(2):
+        sh = CBFShield(track, car, CBFConfig(), tire_t_s_init=1.0)
+        seq = []
+        for k in range(5):
+            u, _ = sh.filter(st + [0.0, 0.05 * k, 0.0, 0.0, 0.0, 0.0], np.array([1.0, 1.0]))
+            seq.append(u)
+        outs.append(np.array(seq))
+    assert np.array_equal(outs[0], outs[1])

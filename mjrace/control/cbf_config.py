@@ -34,7 +34,10 @@ class CBFConfig:
             ``control_dt``; 0 disables the prediction (pure continuous-time condition).
         sqp_iterations: maximum linearise-and-solve rounds per call (1 = linearise at ``u_ref``).
         sqp_tol: stop re-linearising when the command moved less than this (normalised units).
-        fd_step: finite-difference step of the linearisation, in normalised command units.
+        fd_step: finite-difference step of the linearisation, in normalised command units,
+            for the methods that linearise by finite differences: a user-supplied acceleration
+            model and ``CBFShield(reference=True)``. The built-in eq. 2 model is linearised
+            analytically and does not use it.
         activation_tol: ``u_ref`` passes untouched when ``psi(u_ref) >= -activation_tol`` for both
             walls (no QP is solved), metres.
         eps_abs: OSQP absolute tolerance.

@@ -28,6 +28,7 @@ very same forces. The applied body forces ``(F_x, F_y, M_z)`` relate to the stat
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -157,7 +158,7 @@ def body_forces_jacobian(
         lam = s * s * (3.0 - 2.0 * s)
         lam_vx = 6.0 * s * (1.0 - s) / span * sg
     fx = fy = mz = 0.0
-    zero5 = (0.0, 0.0, 0.0, 0.0, 0.0)
+    zero5: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
     jx = jy = jz = zero5
     if lam > 0.0:
         sd = delta if vx >= 0.0 else -delta
@@ -236,7 +237,7 @@ def body_forces_jvp(
     w: float,
     d: float,
     delta: float,
-    tangents: tuple[tuple[float, float, float, float, float], ...],
+    tangents: Sequence[tuple[float, float, float, float, float]],
     d_side: float = 1.0,
 ) -> tuple[tuple[float, float, float], list[tuple[float, float, float]]]:
     """:func:`body_forces` and its directional derivatives (forward mode).
