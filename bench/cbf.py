@@ -1,8 +1,8 @@
 """Benchmark of the CBF shield: OSQP solve time per filter call and the full call time.
 
 Drives a car at the wall (full throttle, full lock) on a long stadium oval with the shield on,
-so most calls solve the QP, and also times calls with a safe command (no QP). Every call is
-also timed, on the same state, with a second shield on the reference method
+so most calls solve the QP, and also times calls with a safe command (no QP). The calls are
+then repeated, on the same states, with a second shield on the reference method
 (``CBFShield(reference=True)``: the straightforward row evaluation and finite-difference
 linearisation the fast path replaced), and the largest command difference between the two is
 reported. Prints JSON.
@@ -49,21 +49,18 @@ def main() -> None:
     shield = CBFShield(track, car, CBFConfig(), control_dt=0.02, tire_t_s_init=1.0)
     ref = CBFShield(track, car, CBFConfig(), control_dt=0.02, tire_t_s_init=1.0, reference=True)
     solve_us, qp_call_us, per_solve_us, safe_us, n_solves = [], [], [], [], []
-    ref_qp_us, ref_safe_us, du_max = [], [], 0.0
+    ref_qp_us, ref_safe_us, du_max, runs = [], [], 0.0, []
     for e0, mu, v, side in [(0.0, 0.0, 8.0, 1), (1.5, 0.3, 12.0, 1), (-1.5, -0.3, 5.0, -1)]:
         p = track.to_cartesian(10.0, e0)
         st = np.array([p[0], p[1], float(track.heading(10.0)) + mu, v, 0.0, 0.0])
         shield.reset()
-        ref.reset()
+        run: list = []
+        runs.append(run)
         for _ in range(args.steps):
             t0 = time.perf_counter()
             u, info = shield.filter(st, np.array([1.0, float(side)]))
             dt_us = (time.perf_counter() - t0) * 1e6
-            t0 = time.perf_counter()
-            u_r, info_r = ref.filter(st, np.array([1.0, float(side)]))
-            if info_r["qp_solves"]:
-                ref_qp_us.append((time.perf_counter() - t0) * 1e6)
-            du_max = max(du_max, float(np.max(np.abs(u - u_r))))
+            run.append((st.copy(), np.array([1.0, float(side)]), u))
             if info["qp_solves"]:
                 qp_call_us.append(dt_us)
                 solve_us.append(info["solve_time_us"])
@@ -71,12 +68,23 @@ def main() -> None:
                 n_solves.append(info["qp_solves"])
             for _ in range(4):
                 st = step(st, [u[0], u[1] * car.delta_max], car, 0.005, t_s=1.0, method="euler")
+    # the reference method on the same states, in a pass of its own (interleaving the two
+    # shields' calls slows both through the caches)
+    for run in runs:
+        ref.reset()
+        for st_k, u_ref, u_k in run:
+            t0 = time.perf_counter()
+            u_r, info_r = ref.filter(st_k, u_ref)
+            if info_r["qp_solves"]:
+                ref_qp_us.append((time.perf_counter() - t0) * 1e6)
+            du_max = max(du_max, float(np.max(np.abs(u_k - u_r))))
     p = track.to_cartesian(50.0, 0.0)
     st = np.array([p[0], p[1], float(track.heading(50.0)), 8.0, 0.0, 0.0])
     for _ in range(300):
         t0 = time.perf_counter()
         shield.filter(st, np.array([0.3, 0.0]))
         safe_us.append((time.perf_counter() - t0) * 1e6)
+    for _ in range(300):
         t0 = time.perf_counter()
         ref.filter(st, np.array([0.3, 0.0]))
         ref_safe_us.append((time.perf_counter() - t0) * 1e6)
