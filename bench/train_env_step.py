@@ -34,6 +34,17 @@ def main() -> None:
     core = getattr(env.unwrapped, "core", None)
     shields = [sh for sh in getattr(core, "shields", []) if sh is not None]
     n_calls = n_qp = 0
+    shield_s = [0.0]
+    reset_s, n_resets = 0.0, 0
+    for sh in shields:  # time the shield's share of the step
+
+        def timed(*a, _f=sh.filter, **k):
+            t = time.perf_counter()
+            out = _f(*a, **k)
+            shield_s[0] += time.perf_counter() - t
+            return out
+
+        sh.filter = timed  # type: ignore[method-assign]
     t0 = time.perf_counter()
     for _ in range(args.steps):
         a = np.empty(shape)
@@ -44,11 +55,16 @@ def main() -> None:
             n_calls += 1
             n_qp += bool(sh.last_info.get("qp_solves"))
         if np.any(term) or np.any(trunc):
+            t = time.perf_counter()
             env.reset()
+            reset_s += time.perf_counter() - t
+            n_resets += 1
     dt = time.perf_counter() - t0
     env.close()
     out = {"benchmark": "train_env_step", "method": args.method, "track": track,
            "steps": args.steps, "us_per_step": dt / args.steps * 1e6,
+           "shield_us_per_step": shield_s[0] / args.steps * 1e6,
+           "resets": n_resets, "reset_us_per_step": reset_s / args.steps * 1e6,
            "shield_calls": n_calls, "shield_calls_with_qp": n_qp}  # fmt: skip
     print(json.dumps(out, indent=2))
 
