@@ -17,7 +17,7 @@ condition enforced (DESIGN.md's reading of eq. 5, lambdas as time constants) is:
 
 ``h''`` depends on the command through the body accelerations ``(vx', vy', omega')`` of the
 dynamic bicycle (eq. 2), nonlinearly in steering. The shield linearises ``psi`` in ``u`` around
-the linearisation point (finite differences of the vehicle model's accelerations) and solves::
+the linearisation point and solves::
 
     min_{u, sl, sr}  K_viol (sl^2 + sr^2) + w_d (d - d_ref)^2 + w_s (s - s_ref)^2
     s.t.             psi_lin,left(u)  + sl >= 0,   psi_lin,right(u) + sr >= 0,
@@ -43,6 +43,20 @@ documented in ``docs/control.md`` with measurements):
   new solution (``sqp_iterations``), keeping the best iterate under the true (nonlinear)
   objective.
 
+**Evaluation.** With the built-in eq. 2 model everything the rows need that does not depend on
+the command is computed once per call (:meth:`CBFShield._prepare`): the Frenet rates, the
+corners' offsets and their sines and cosines now and at the end of the hold (``e`` and ``mu``
+at the end of the hold are those of the Euler step, which do not depend on ``u``). A row set
+for one command then costs two :func:`~mjrace.vehicle.dynamics.body_forces` calls and a few
+dozen flops, with the very operations of the straightforward evaluation (the same bits). The
+derivatives ``d psi / d u`` are analytic (:func:`~mjrace.vehicle.dynamics.body_forces_jvp`
+chained through the Euler step and the Frenet kinematics, forward mode in the two command
+directions) instead of finite differences. A user-supplied acceleration model, or
+``reference=True``, uses the straightforward evaluation and one-sided finite differences
+(``CBFConfig.fd_step``). OSQP is driven through its solver object's ``update_data_vec`` /
+``update_data_mat`` / ``solve`` (what :meth:`osqp.OSQP.update` and ``solve`` call, without their
+argument copies and result objects).
+
 The lambdas decay with the curriculum time scale ``t_s`` as ``lambda_i = lambda_i0 (1 - t_s)``
 (eq. 6): at ``t_s = 1`` the condition becomes ``h >= 0``, which does not depend on ``u``, and the
 shield passes every command through.
@@ -63,7 +77,7 @@ from mjrace.control.agent import clip_action
 from mjrace.control.cbf_config import CBFConfig
 from mjrace.control.frenet import FrenetTable, wrap_angle
 from mjrace.errors import ConfigError
-from mjrace.vehicle.dynamics import body_forces, model_coeffs
+from mjrace.vehicle.dynamics import body_forces, body_forces_jvp, model_coeffs
 
 # OSQP statuses whose x is usable: solved, solved inaccurate, max iterations reached.
 _USABLE_STATUS = (1, 2, 7)
@@ -104,6 +118,9 @@ class CBFShield:
         control_dt: control period, seconds (the hold time unless ``config.hold_time`` is set).
         t_s_init: initial curriculum time scale (see :meth:`set_t_s`).
         tire_t_s_init: initial tire time scale (``None``: same as ``t_s_init``).
+        reference: evaluate the rows the straightforward way and linearise them by finite
+            differences (``config.fd_step``) also for the built-in model: the method a
+            user-supplied ``accelerations`` model gets, kept to check and time the fast path.
     """
 
     track: Any
@@ -113,6 +130,7 @@ class CBFShield:
     control_dt: float = 0.02
     t_s_init: float = 0.0
     tire_t_s_init: float | None = None
+    reference: bool = False
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -152,6 +170,8 @@ class CBFShield:
         self.lambda1 = self.config.lambda1_0 * (1.0 - t)
         self.lambda2 = self.config.lambda2_0 * (1.0 - t)
         self._acc = self._make_acc()
+        self._analytic = self.accelerations is None and not self.reference
+        self._coeffs = model_coeffs(self.car_params, self.tire_t_s)
 
     def reset(self) -> None:
         """Forget the projection hint and the warm start (new episode)."""
@@ -217,10 +237,34 @@ class CBFShield:
             eps_rel=cfg.eps_rel,
             max_iter=cfg.max_iter,
         )
+        # The solver object behind OSQP's Python interface: its update_data_vec /
+        # update_data_mat / solve are what OSQP.update / OSQP.solve call, without the argument
+        # copies, derivative cache and result namespace (~30 us a round); None: use those.
+        low = getattr(self._qp, "_solver", None)
+        if not all(hasattr(low, n) for n in ("update_data_vec", "update_data_mat", "solve")):
+            low = None
+        self._low = low
+        self._lo = self._l.copy()
+
+    def _solve_qp(self, q: np.ndarray | None, lo: np.ndarray, Ax: np.ndarray):
+        """Update ``q`` (unless None), ``l`` and ``A``'s values and solve: ``(x, status, us)``."""
+        low = self._low
+        if low is None:
+            if q is None:
+                self._qp.update(l=lo, Ax=Ax)
+            else:
+                self._qp.update(q=q, l=lo, Ax=Ax)
+            res = self._qp.solve(raise_error=False)
+            return res.x, res.info.status_val, float(res.info.solve_time) * 1e6
+        low.update_data_vec(q=q, l=lo, u=None)
+        low.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
+        low.solve()
+        info = low.info
+        return low.solution.x, info.status_val, float(info.solve_time) * 1e6
 
     # ------------------------------------------------------------------ barrier
     def _local(self, state: np.ndarray, s_hint: float | None) -> tuple[_Local, float]:
-        x, y, phi, vx, vy, om = (float(v) for v in state[:6])
+        x, y, phi, vx, vy, om = state[:6].tolist()
         hint = s_hint if s_hint is not None else self._s_hint
         fp = self._table.project(x, y, hint)
         self._s_hint = fp.s
@@ -297,12 +341,264 @@ class CBFShield:
         end, *_ = self._psi(g, g.e + H * e_dot, g.mu + H * mu_dot, vx1, vy1, om1, acc1)
         return now + end
 
+    # ------------------------------------------------------------------ fast rows (eq. 2)
+    def _prepare(self, g: _Local) -> None:
+        """Everything the rows need that does not depend on the command, once per call.
+
+        The expressions are those of :meth:`_psi` (the same operations, so the rows come out
+        with the same bits), split into the command-free part computed here and the part that
+        depends on the accelerations (:meth:`_rows`). At the end of the hold ``e`` and ``mu``
+        follow from the current rates only, so their sines, cosines and the corner offsets are
+        also per call.
+        """
+        kappa = g.kappa
+        l12 = self.lambda1 * self.lambda2
+        lsum = self.lambda1 + self.lambda2
+        H = self.hold
+        # now
+        mu = g.mu
+        sm, cm = math.sin(mu), math.cos(mu)
+        v_t = g.vx * cm - g.vy * sm
+        v_n = g.vx * sm + g.vy * cm
+        one_m = max(1.0 - kappa * g.e, 1e-3)
+        mu_dot = g.om - kappa * v_t / one_m
+        rest = -mu_dot * v_n / one_m + kappa * v_t * v_n / one_m**2
+        md2 = mu_dot * mu_dot
+        now = []  # per corner: dp, p mu'^2, lsum e_c', h
+        for k, (a, b) in enumerate(g.corners):
+            p = a * sm + b * cm
+            dp = a * cm - b * sm
+            ec_d = v_n + dp * mu_dot
+            h = g.w_left - (g.e + p) if k < 2 else g.w_right + (g.e + p)
+            now.append((dp, p * md2, lsum * ec_d, h))
+        self._h_now = (min(now[0][3], now[1][3]), min(now[2][3], now[3][3]))
+        # end of the hold: e and mu of the Euler step
+        e1 = g.e + H * v_n
+        mu1 = mu + H * mu_dot
+        sm1, cm1 = math.sin(mu1), math.cos(mu1)
+        one1 = max(1.0 - kappa * e1, 1e-3)
+        end = []  # per corner: p, dp, h
+        for k, (a, b) in enumerate(g.corners):
+            p = a * sm1 + b * cm1
+            dp = a * cm1 - b * sm1
+            h = g.w_left - (e1 + p) if k < 2 else g.w_right + (e1 + p)
+            end.append((p, dp, h))
+        c = self._coeffs
+        self._pf = (
+            c, c[0], c[1], self._delta_max, g.vx, g.vy, g.om, kappa, l12, lsum, H,
+            sm, cm, one_m, rest, mu_dot * v_t, *now[0], *now[1], *now[2], *now[3],
+            sm1, cm1, one1, *end[0], *end[1], *end[2], *end[3],
+        )  # fmt: skip
+        # The current state's share of body_forces (the rear tire, resistances, front slip
+        # angle without steering): the same operations, in the dynamic range only.
+        (_, _, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, _, _, _, vroll,
+         vlim, vl0, vlinv) = c  # fmt: skip
+        vx, vy, om = g.vx, g.vy, g.om
+        speed = abs(vx)
+        if speed >= vkin:
+            fry = dr * math.sin(cr * math.atan(br * math.atan((om * lr - vy) / speed)))
+            self._f0: tuple | None = (
+                cm1 - cm2 * vx,  # drive per unit throttle
+                vx if speed > vl0 else 0.0,  # limiter acts when d * this > 0
+                max(0.0, (vlim - speed) * vlinv),
+                croll * math.tanh(vx / vroll),
+                cd * vx * abs(vx),
+                vx >= 0.0,
+                math.atan((om * lf + vy) / speed),
+                fry, fry * lr, lf, bf, cf, df,
+            )  # fmt: skip
+        else:
+            self._f0 = None
+
+    def _forces0(self, d: float, delta: float) -> tuple[float, float, float]:
+        """body_forces at the current state (prepared by :meth:`_prepare`), same bits."""
+        f0 = self._f0
+        if f0 is None:
+            vx, vy, om = self._pf[4:7]
+            return body_forces(self._coeffs, vx, vy, om, d, delta)
+        cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
+        drive = cmv * d
+        if d * lim_vx > 0.0:
+            drive *= limf
+        frx = drive - roll - drag
+        af = (delta if fwd else -delta) - atq
+        ffy = df * math.sin(cf * math.atan(bf * af))
+        cosd = math.cos(delta)
+        return frx - ffy * math.sin(delta), fry + ffy * cosd, ffy * lf * cosd - frylr
+
+    def _rows(self, g: _Local, d: float, s: float) -> list[float]:
+        """The 8 ``psi`` rows for command ``(d, s)``: :meth:`_evaluate`'s values, from
+        :meth:`_prepare`'s per-call part (built-in model), else :meth:`_evaluate` itself."""
+        if not self._analytic:
+            return self._evaluate(g, d, s)
+        return self._rows_many(d, (s,))[0]
+
+    def _rows_many(self, d: float, steering: tuple[float, ...]) -> list[list[float]]:
+        """:meth:`_rows` for throttle ``d`` and each steering value (built-in model)."""
+        (c, m, iz, dmax, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
+         q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
+         sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
+        # Unrolled over the corners (L1 L2 R1 R2): per corner q = p'(mu), r = p mu'^2,
+        # t = lsum e_c', h; at the end of the hold P = p, Q = p', H = h.
+        f0 = self._f0
+        if f0 is not None:  # the current state's drive force does not depend on steering
+            cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
+            drive = cmv * d
+            if d * lim_vx > 0.0:
+                drive *= limf
+            frx = drive - roll - drag
+        sin, cos, atan = math.sin, math.cos, math.atan
+        out = []
+        for s in steering:
+            delta = s * dmax
+            if f0 is None:
+                fx, fy, mz = body_forces(c, vx, vy, om, d, delta)
+            else:  # _forces0, inline
+                ffy = df * sin(cf * atan(bf * ((delta if fwd else -delta) - atq)))
+                cosd = cos(delta)
+                fx, fy, mz = frx - ffy * sin(delta), fry + ffy * cosd, ffy * lf * cosd - frylr
+            ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
+            mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
+            base = ax * sm + ay * cm + mdvt
+            n0 = -l12 * (base + q0 * mu_dd - r0) - t0 + h0
+            n1 = -l12 * (base + q1 * mu_dd - r1) - t1 + h1
+            n2 = l12 * (base + q2 * mu_dd - r2) + t2 + h2
+            n3 = l12 * (base + q3 * mu_dd - r3) + t3 + h3
+            if H <= 0.0:
+                out.append([n0, n1, n2, n3, n0, n1, n2, n3])
+                continue
+            vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
+            fx, fy, mz = body_forces(c, vx1, vy1, om1, d, delta)
+            ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
+            v_t = vx1 * cm1 - vy1 * sm1
+            v_n = vx1 * sm1 + vy1 * cm1
+            mu_dot = om1 - kappa * v_t / one1
+            rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
+            mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
+            base = ax * sm1 + ay * cm1 + mu_dot * v_t
+            md2 = mu_dot * mu_dot
+            out.append([
+                n0, n1, n2, n3,
+                -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
+                -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
+                l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
+                l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
+            ])  # fmt: skip
+        return out
+
+    def _rows_jac(
+        self, g: _Local, d: float, s: float, steering: bool = True
+    ) -> tuple[list[float], list[list[float]]]:
+        """:meth:`_rows` and ``d psi / d d`` (and ``d psi / d s`` when ``steering``) at
+        ``(d, s)``: ``(psi, [column_d, column_s])``, each column the 8 rows.
+
+        Built-in model: analytic, forward mode in the command directions through
+        :func:`~mjrace.vehicle.dynamics.body_forces_jvp`, the Euler step of the hold and
+        the Frenet kinematics (``psi`` with the same bits as :meth:`_rows`). Otherwise
+        :meth:`_evaluate` and :meth:`_gradient`'s finite differences.
+        """
+        if not self._analytic:
+            psi = self._evaluate(g, d, s)
+            G = self._gradient(g, np.array([d, s]), psi, steering)
+            return psi, G.T.tolist() if steering else [G[:, 0].tolist()]
+        (c, m, iz, dm, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
+         q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
+         sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
+        delta = s * dm
+        dirs = ((0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 0.0, dm))
+        f0 = self._f0
+        if f0 is None:
+            (fx, fy, mz), tf = body_forces_jvp(
+                c, vx, vy, om, d, delta, dirs if steering else dirs[:1]
+            )
+        else:  # _forces0 and its derivatives in d and delta (body_forces_jvp's, specialised)
+            cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
+            drive = cmv * d
+            drive_d = cmv
+            if (d if d != 0.0 else 1.0) * lim_vx > 0.0:
+                drive *= limf
+                drive_d = cmv * limf
+            xf = bf * ((delta if fwd else -delta) - atq)
+            inf_ = cf * math.atan(xf)
+            ffy = df * math.sin(inf_)
+            sdl, cosd = math.sin(delta), math.cos(delta)
+            frx = drive - roll - drag
+            fx, fy, mz = frx - ffy * sdl, fry + ffy * cosd, ffy * lf * cosd - frylr
+            tf = [(drive_d, 0.0, 0.0)]
+            if steering:
+                t_ffy = df * math.cos(inf_) * cf * bf / (1.0 + xf * xf) * (dm if fwd else -dm)
+                t_fy = cosd * t_ffy - ffy * sdl * dm
+                tf.append((-sdl * t_ffy - ffy * cosd * dm, t_fy, lf * t_fy))
+        ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
+        mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
+        base = ax * sm + ay * cm + mdvt
+        psi = [
+            -l12 * (base + q0 * mu_dd - r0) - t0 + h0,
+            -l12 * (base + q1 * mu_dd - r1) - t1 + h1,
+            l12 * (base + q2 * mu_dd - r2) + t2 + h2,
+            l12 * (base + q3 * mu_dd - r3) + t3 + h3,
+        ]
+        # tangents of (vx', vy', omega') now, per command direction (throttle, steering)
+        ta0 = [(tfx / m, tfy / m, tmz / iz) for tfx, tfy, tmz in tf]
+        cols: list[list[float]] = []
+        for tax, tay, taw in ta0:
+            tmu_dd = taw - kappa * (cm * tax - sm * tay) / one_m
+            tbase = tax * sm + tay * cm
+            cols.append([
+                -l12 * (tbase + q0 * tmu_dd), -l12 * (tbase + q1 * tmu_dd),
+                l12 * (tbase + q2 * tmu_dd), l12 * (tbase + q3 * tmu_dd),
+            ])  # fmt: skip
+        if H <= 0.0:
+            return psi + psi, [col + col for col in cols]
+        vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
+        # tangents of the end-of-hold velocities and the command, per direction
+        t1 = [
+            (H * tax, H * tay, H * taw, d0[3], d0[4]) for (tax, tay, taw), d0 in zip(ta0, dirs)
+        ]
+        (fx, fy, mz), tf = body_forces_jvp(c, vx1, vy1, om1, d, delta, t1)
+        ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
+        v_t = vx1 * cm1 - vy1 * sm1
+        v_n = vx1 * sm1 + vy1 * cm1
+        mu_dot = om1 - kappa * v_t / one1
+        rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
+        mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
+        base = ax * sm1 + ay * cm1 + mu_dot * v_t
+        md2 = mu_dot * mu_dot
+        psi += [
+            -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
+            -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
+            l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
+            l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
+        ]  # fmt: skip
+        kn = kappa / one1
+        kn2 = kappa / one1**2
+        for (tvx, tvy, tom, _, _), (tfx, tfy, tmz), col in zip(t1, tf, cols):
+            tax1 = tfx / m
+            tay1 = tfy / m
+            taw1 = tmz / iz
+            tax1 += tvy * om1 + vy1 * tom
+            tay1 -= tvx * om1 + vx1 * tom
+            tv_t = tvx * cm1 - tvy * sm1
+            tv_n = tvx * sm1 + tvy * cm1
+            tmu_dot = tom - kn * tv_t
+            trest = -(tmu_dot * v_n + mu_dot * tv_n) / one1 + kn2 * (tv_t * v_n + v_t * tv_n)
+            tmu_dd = taw1 - kappa * ((cm1 * tax1 - sm1 * tay1) / one1 + trest)
+            tbase = tax1 * sm1 + tay1 * cm1 + tmu_dot * v_t + mu_dot * tv_t
+            tmd2 = 2.0 * mu_dot * tmu_dot
+            col += [
+                -lsum * (tv_n + Q0 * tmu_dot) - l12 * (tbase + Q0 * tmu_dd - P0 * tmd2),
+                -lsum * (tv_n + Q1 * tmu_dot) - l12 * (tbase + Q1 * tmu_dd - P1 * tmd2),
+                lsum * (tv_n + Q2 * tmu_dot) + l12 * (tbase + Q2 * tmu_dd - P2 * tmd2),
+                lsum * (tv_n + Q3 * tmu_dot) + l12 * (tbase + Q3 * tmu_dd - P3 * tmd2),
+            ]
+        return psi, cols
+
     def evaluate(self, state: np.ndarray, u: np.ndarray, s_hint: float | None = None) -> dict:
         """Barrier values and ``psi`` (now and at the end of the hold) of a command at a state."""
         g, s = self._local(np.asarray(state, dtype=float), s_hint)
         u = clip_action(u)
-        psi = self._evaluate(g, float(u[0]), float(u[1]))
-        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
+        h_l, h_r = self._setup_call(g)
+        psi = self._rows(g, float(u[0]), float(u[1]))
         return {
             "s": s,
             "e": g.e,
@@ -313,6 +609,14 @@ class CBFShield:
             "psi_left_end": min(psi[4], psi[5]) if self.hold > 0 else math.nan,
             "psi_right_end": min(psi[6], psi[7]) if self.hold > 0 else math.nan,
         }
+
+    def _setup_call(self, g: _Local) -> tuple[float, float]:
+        """Per-call preparation; returns the closest corners' ``(h_left, h_right)``."""
+        if self._analytic:
+            self._prepare(g)
+            return self._h_now
+        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
+        return h_l, h_r
 
     def _merit(self, du0: float, du1: float, psi) -> float:
         """The QP objective with the true (nonlinear) ``psi``: used to keep the best iterate."""
@@ -347,100 +651,152 @@ class CBFShield:
             (OSQP's own solve time summed over the rounds) and ``solver_failed``.
         """
         state = np.asarray(state, dtype=float)
-        u_ref = clip_action(u_ref)
-        d_ref, s_ref = float(u_ref[0]), float(u_ref[1])
+        d_ref, s_ref = np.asarray(u_ref, dtype=float).reshape(2).tolist()
+        d_ref = min(max(d_ref, -1.0), 1.0)  # clip_action, in Python floats
+        s_ref = min(max(s_ref, -1.0), 1.0)
+        u_ref = np.array([d_ref, s_ref])
         g, _ = self._local(state, s_hint)
         info: dict[str, Any] = {"active": False, "qp_solves": 0, "solve_time_us": 0.0}
         info["solver_failed"] = False
-        psi_ref = self._evaluate(g, d_ref, s_ref)
-        _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
-        info["h_left"], info["h_right"] = h_l, h_r
+        info["h_left"], info["h_right"] = self._setup_call(g)
+        psi_ref = self._rows(g, d_ref, s_ref)
         if self.lambda1 * self.lambda2 == 0.0 or min(psi_ref) >= -self.config.activation_tol:
             # Safe, or (lambdas 0) psi = h does not depend on u: nothing to filter.
             return self._finish(u_ref, u_ref, psi_ref, psi_ref, info)
 
         cfg = self.config
-        u_lin, psi_lin, merit_lin = self._scan(g, d_ref, s_ref, psi_ref)
-        u_out, psi_out, merit_out = u_lin, psi_lin, merit_lin
-        q = np.array([-2 * cfg.weight_throttle * d_ref, -2 * cfg.weight_steering * s_ref, 0, 0])
-        for _ in range(cfg.sqp_iterations):
-            G = self._gradient(g, u_lin, psi_lin)  # (8, 2) d psi / d u
-            lo = self._l.copy()
-            lo[:8] = G @ u_lin - np.asarray(psi_lin)
-            Ax = self._Ax
-            Ax[0:8] = G[:, 0]
-            Ax[9:17] = G[:, 1]
-            self._qp.update(q=q, l=lo, Ax=Ax)
-            res = self._qp.solve(raise_error=False)
+        (d_lin, s_lin), psi_lin, merit_lin, G = self._scan(g, d_ref, s_ref, psi_ref)
+        (d_out, s_out), psi_out, merit_out = (d_lin, s_lin), psi_lin, merit_lin
+        q: np.ndarray | None = np.array(
+            [-2 * cfg.weight_throttle * d_ref, -2 * cfg.weight_steering * s_ref, 0.0, 0.0]
+        )
+        lo, Ax = self._lo, self._Ax
+        n_it = cfg.sqp_iterations
+        K, wd, ws = cfg.K_viol, cfg.weight_throttle, cfg.weight_steering
+        for it in range(n_it):
+            gd, gs = G  # d psi / d u at (d_lin, s_lin)
+            lo[:8] = [gd[i] * d_lin + gs[i] * s_lin - psi_lin[i] for i in range(8)]
+            Ax[0:8] = gd
+            Ax[9:17] = gs
+            z, status, t_us = self._solve_qp(q, lo, Ax)
+            q = None  # q is the same in every round of a call
             info["qp_solves"] += 1
-            info["solve_time_us"] += float(res.info.solve_time) * 1e6
-            z = res.x
-            if (
-                z is None
-                or not np.all(np.isfinite(z[:2]))
-                or res.info.status_val not in _USABLE_STATUS
-            ):
+            info["solve_time_us"] += t_us
+            if z is None:
+                zd = zs = math.nan
+            else:
+                zd, zs = float(z[0]), float(z[1])
+            if not (math.isfinite(zd) and math.isfinite(zs)) or status not in _USABLE_STATUS:
                 info["solver_failed"] = True
                 self._setup_qp()  # drop a corrupted warm start
                 break
-            u_new = np.clip(z[:2], -1.0, 1.0)
-            psi_new = self._evaluate(g, float(u_new[0]), float(u_new[1]))
-            merit_new = self._merit(u_new[0] - d_ref, u_new[1] - s_ref, psi_new)
+            d_new, s_new = min(max(zd, -1.0), 1.0), min(max(zs, -1.0), 1.0)
+            done = max(abs(d_new - d_lin), abs(s_new - s_lin)) < cfg.sqp_tol
+            if done or it == n_it - 1:
+                psi_new = self._rows(g, d_new, s_new)
+            else:  # the next round linearises here
+                psi_new, G = self._rows_jac(g, d_new, s_new)
+            dd, ds = d_new - d_ref, s_new - s_ref
+            cl = min(psi_new[0], psi_new[1], psi_new[4], psi_new[5], 0.0)  # _merit, inline
+            cr = min(psi_new[2], psi_new[3], psi_new[6], psi_new[7], 0.0)
+            merit_new = K * (cl * cl + cr * cr) + wd * dd * dd + ws * ds * ds
             if merit_new < merit_out:
-                u_out, psi_out, merit_out = u_new, psi_new, merit_new
-            if np.max(np.abs(u_new - u_lin)) < cfg.sqp_tol:
+                (d_out, s_out), psi_out, merit_out = (d_new, s_new), psi_new, merit_new
+            if done:
                 break
-            u_lin, psi_lin = u_new, psi_new
-        info["active"] = bool(np.any(u_out != u_ref))
+            d_lin, s_lin, psi_lin = d_new, s_new, psi_new
+        u_out = np.array([d_out, s_out])
+        info["active"] = d_out != d_ref or s_out != s_ref
         return self._finish(u_out, u_ref, psi_ref, psi_out, info)
 
-    def _gradient(self, g: _Local, u: np.ndarray, psi_u) -> np.ndarray:
-        """``d psi / d(d, s)`` by one-sided finite differences inside the box, ``(8, 2)``."""
+    def _gradient(self, g: _Local, u: np.ndarray, psi_u, steering: bool = True) -> np.ndarray:
+        """``d psi / d(d, s)`` by one-sided finite differences inside the box, ``(8, 2)``
+        (the reference method; the steering column NaN unless ``steering``)."""
         h = self.config.fd_step
         d, s = float(u[0]), float(u[1])
         hd = h if d + h <= 1.0 else -h
         hs = h if s + h <= 1.0 else -h
         p0 = np.asarray(psi_u)
-        G = np.empty((8, 2))
+        G = np.full((8, 2), np.nan)
         G[:, 0] = (np.asarray(self._evaluate(g, d + hd, s)) - p0) / hd
-        G[:, 1] = (np.asarray(self._evaluate(g, d, s + hs)) - p0) / hs
+        if steering:
+            G[:, 1] = (np.asarray(self._evaluate(g, d, s + hs)) - p0) / hs
         return G
 
     def _scan(
         self, g: _Local, d_ref: float, s_ref: float, psi_ref
-    ) -> tuple[np.ndarray, Any, float]:
+    ) -> tuple[tuple[float, float], list[float], float, list[list[float]]]:
         """Best command on a steering grid, each with its best throttle: the SQP's start.
 
         ``psi`` is nearly affine in throttle at fixed steering (the drive force is linear in
         ``d``), so for each steering value of the grid the throttle is chosen among ``d_ref``,
         the box ends and the roots of each row's affine ``psi(d)``, with the throttle slope at
         ``u_ref``. The best grid point under the true objective is returned with its ``psi`` and
-        objective value.
+        objective value and its ``d psi / d u`` columns.
         """
         cfg = self.config
         K, wd, ws = cfg.K_viol, cfg.weight_throttle, cfg.weight_steering
-        h = cfg.fd_step if d_ref + cfg.fd_step <= 1.0 else -cfg.fd_step
-        p_d = self._evaluate(g, d_ref + h, s_ref)
-        gd = [(p_d[i] - psi_ref[i]) / h for i in range(8)]
-        left, right = (0, 1, 4, 5), (2, 3, 6, 7)
+        # throttle slope of each row at u_ref
+        gd = self._rows_jac(g, d_ref, s_ref, steering=False)[1][0]
+        g0, g1, g2, g3, g4, g5, g6, g7 = gd
+        slopes = [(i, gd[i]) for i in range(8) if abs(gd[i]) > 1e-12]
         best_m, best_u = math.inf, (d_ref, s_ref)
-        for s_k in (*self._scan_grid, s_ref):
-            pk = psi_ref if s_k == s_ref else self._evaluate(g, d_ref, s_k)
+        grid = self._scan_grid
+        # s_ref last, unless on the grid: a repeated steering value cannot improve
+        steer = grid if s_ref in grid else (*grid, s_ref)
+        others = tuple(s_k for s_k in steer if s_k != s_ref)
+        if self._analytic:
+            rows = iter(self._rows_many(d_ref, others))
+        else:
+            rows = iter([self._evaluate(g, d_ref, s_k) for s_k in others])
+        for s_k in steer:
+            pk = psi_ref if s_k == s_ref else next(rows)
+            # Candidates in order: d_ref, the box ends, the root of each violated row (a
+            # repeated candidate has the same objective and cannot replace the first).
             cands = [d_ref, -1.0, 1.0]
-            for i in range(8):
-                if pk[i] < 0.0 and abs(gd[i]) > 1e-12:
-                    cands.append(min(max(d_ref - pk[i] / gd[i], -1.0), 1.0))
+            for i, gi in slopes:
+                p = pk[i]
+                if p < 0.0:
+                    r = d_ref - p / gi
+                    cands.append(-1.0 if r < -1.0 else (1.0 if r > 1.0 else r))
+            p0, p1, p2, p3, p4, p5, p6, p7 = pk
             m_s = ws * (s_k - s_ref) ** 2
+            # The most violated row of each wall at d_ref gives a lower bound of a candidate's
+            # objective: the same expression with fewer rows, every operation monotone, so a
+            # bound in floating point too. A candidate whose bound is not below the best
+            # objective so far cannot replace it and is skipped.
+            if p0 <= p1 and p0 <= p4 and p0 <= p5:
+                pl, gl = p0, g0
+            elif p1 <= p4 and p1 <= p5:
+                pl, gl = p1, g1
+            elif p4 <= p5:
+                pl, gl = p4, g4
+            else:
+                pl, gl = p5, g5
+            if p2 <= p3 and p2 <= p6 and p2 <= p7:
+                pr, gr = p2, g2
+            elif p3 <= p6 and p3 <= p7:
+                pr, gr = p3, g3
+            elif p6 <= p7:
+                pr, gr = p6, g6
+            else:
+                pr, gr = p7, g7
             for d in cands:
                 dd = d - d_ref
-                cl = min(0.0, *(pk[i] + gd[i] * dd for i in left))
-                cr = min(0.0, *(pk[i] + gd[i] * dd for i in right))
+                a = pl + gl * dd
+                b = pr + gr * dd
+                a2 = a * a if a < 0.0 else 0.0
+                b2 = b * b if b < 0.0 else 0.0
+                if K * (a2 + b2) + wd * dd * dd + m_s >= best_m:
+                    continue
+                cl = min(0.0, p0 + g0 * dd, p1 + g1 * dd, p4 + g4 * dd, p5 + g5 * dd)
+                cr = min(0.0, p2 + g2 * dd, p3 + g3 * dd, p6 + g6 * dd, p7 + g7 * dd)
                 m = K * (cl * cl + cr * cr) + wd * dd * dd + m_s
                 if m < best_m:
                     best_m, best_u = m, (d, s_k)
-        psi_best = self._evaluate(g, best_u[0], best_u[1])
+        psi_best, G = self._rows_jac(g, best_u[0], best_u[1])
         merit = self._merit(best_u[0] - d_ref, best_u[1] - s_ref, psi_best)
-        return np.array(best_u), psi_best, merit
+        return best_u, psi_best, merit, G
 
     def _finish(self, u, u_ref, psi_ref, psi_out, info) -> tuple[np.ndarray, dict[str, Any]]:
         info["psi_left"] = float(min(psi_ref[0], psi_ref[1]))
@@ -453,6 +809,6 @@ class CBFShield:
         info["residual_right"] = float(
             max(0.0, -min(psi_out[2], psi_out[3], psi_out[6], psi_out[7]))
         )
-        info["interference"] = float(np.linalg.norm(np.asarray(u) - np.asarray(u_ref)))
+        info["interference"] = math.hypot(float(u[0] - u_ref[0]), float(u[1] - u_ref[1]))
         self.last_info = info
-        return np.asarray(u, dtype=float).copy(), info
+        return np.array(u, dtype=float), info
