@@ -434,16 +434,18 @@ class World:
             return
         n = self.n_substeps if nstep is None else int(nstep)
         d = self.data
-        before = d.warning.number.tolist()
+        warning = d.warning.number
+        before = warning.tolist()
         mujoco.mj_step(self.model, d, nstep=n)
-        after = d.warning.number.tolist()
-        kind = None
+        # mj_step checks the state it starts from; these check the one it ends on (NaN, inf or
+        # beyond mjMAXVAL: the same test, as warnings, for ~0.5 us instead of ~10 us of numpy)
+        mujoco.mj_checkPos(self.model, d)
+        mujoco.mj_checkVel(self.model, d)
+        after = warning.tolist()
         if after != before:
             kind = next((k for k in _WARNINGS if after[k] != before[k]), None)
-        if kind is not None:
-            self._diverge(f"MuJoCo warning {kind.name} at t = {d.time:.3f} s")
-        elif not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
-            self._diverge(f"non-finite state at t = {d.time:.3f} s")
+            if kind is not None:
+                self._diverge(f"MuJoCo warning {kind.name} at t = {d.time:.3f} s")
         if self.options.visual_wheels and not self.diverged:
             self._update_wheels(self.control_dt if n == self.n_substeps else n * self.physics_dt)
 
