@@ -79,3 +79,22 @@ def test_batched_rejects_bad_worker_counts() -> None:
         load_method_config("ours", {"training.workers": -1})
     with pytest.raises(ConfigError, match="vec_env"):
         load_method_config("ours", {"training.vec_env": "threads"})
+
+
+def test_update_threads_switch_between_collecting_and_updating() -> None:
+    import torch
+
+    from mjrace.train.callbacks import UpdateThreadsCallback
+
+    before = torch.get_num_threads()
+    cb = UpdateThreadsCallback(2)
+    try:
+        cb._on_rollout_end()
+        assert torch.get_num_threads() == 2  # the update gets the cores
+        cb._on_rollout_start()
+        assert torch.get_num_threads() == 1  # collecting leaves them to the workers
+        assert UpdateThreadsCallback(0).update == 1
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(ConfigError, match="update_threads"):
+        load_method_config("ours", {"training.update_threads": -2})

@@ -80,6 +80,32 @@ def opponent_kind(name: str | None) -> str:
     return "agent"
 
 
+class UpdateThreadsCallback(BaseCallback):
+    """Torch threads of the learner: ``update`` threads for the PPO update, one while collecting.
+
+    While the rollout is collected the learner only runs the policy on a batch of 16
+    observations between the workers' steps, and more threads there compete with the workers
+    for the cores (measured: collecting took 1.8x as long with 2 threads); during the update the
+    workers wait, and the cores are the learner's (the update took 0.75x as long with 2)."""
+
+    def __init__(self, update: int) -> None:
+        super().__init__()
+        self.update = max(1, int(update))
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.update)
+
+
 class StatsCallback(BaseCallback):
     """Logs the per-episode statistics of the finished episodes of each rollout."""
 

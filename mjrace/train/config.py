@@ -137,6 +137,8 @@ class TrainingConfig:
         device: torch device, ``auto``, ``cpu`` or ``cuda``.
         workers: worker processes of the ``batched`` vector env; 0 = one per CPU core this
             process may use (at most one per environment).
+        update_threads: torch threads of the PPO update (collecting uses one: the workers
+            need the cores then); 0 = one per CPU core this process may use.
     """
 
     total_steps: int
@@ -151,6 +153,7 @@ class TrainingConfig:
     clip_obs: float
     device: str
     workers: int = 0
+    update_threads: int = 0
 
 
 @dataclass(frozen=True)
@@ -336,6 +339,8 @@ def _check(cfg: MethodConfig, source: str) -> None:
     t = cfg.training
     if t.vec_env not in VEC_ENVS:
         raise bad("training.vec_env", f"must be one of {', '.join(map(repr, VEC_ENVS))}, got {t.vec_env!r}")
+    if t.update_threads < 0:
+        raise bad("training.update_threads", f"must be >= 0 (0: one per CPU core), got {t.update_threads}")
     if t.workers < 0:
         raise bad("training.workers", f"must be >= 0 (0: one per CPU core), got {t.workers}")
     if t.device not in ("auto", "cpu", "cuda"):

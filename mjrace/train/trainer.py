@@ -37,11 +37,13 @@ from mjrace.train.callbacks import (
     EvalCallback,
     ProgressBarCallback,
     StatsCallback,
+    UpdateThreadsCallback,
     write_text_atomic,
 )
 from mjrace.train.config import MethodConfig, load_method_config
 from mjrace.train.curriculum import CurriculumCallback, Schedule
 from mjrace.train.envs import TrainingEnv
+from mjrace.train.vec_env import cpu_cores
 from mjrace.vehicle import callback as tire_callback
 
 
@@ -213,7 +215,8 @@ def train(
         model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
         cur = CurriculumCallback(schedule, cfg.curriculum.tire, cfg.curriculum.cbf)
         ckpt = CheckpointCallback(out, cfg, state)
-        cbs = [cur, StatsCallback(out, cur, done), EvalCallback(out, cfg, state, cur, done), ckpt]
+        threads = UpdateThreadsCallback(cfg.training.update_threads or cpu_cores())
+        cbs = [cur, StatsCallback(out, cur, done), EvalCallback(out, cfg, state, cur, done), ckpt, threads]
         if progress:
             cbs.append(ProgressBarCallback(total, done))
         remaining = total - done

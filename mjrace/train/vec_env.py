@@ -30,14 +30,17 @@ from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, Ve
 from mjrace.errors import ConfigError
 
 
-def default_workers(n_envs: int) -> int:
-    """Worker processes for ``n_envs`` environments: one per CPU core this process may use
-    (``os.sched_getaffinity``), at most one per environment."""
+def cpu_cores() -> int:
+    """The CPU cores this process may use (``os.sched_getaffinity``; ``os.cpu_count`` off Linux)."""
     try:
-        cores = len(os.sched_getaffinity(0))
+        return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(n_envs, cores))
+        return os.cpu_count() or 1
+
+
+def default_workers(n_envs: int) -> int:
+    """Worker processes for ``n_envs`` environments: one per CPU core, at most one per env."""
+    return max(1, min(n_envs, cpu_cores()))
 
 
 def split(n_envs: int, n_workers: int) -> list[range]:
