@@ -278,3 +278,23 @@ def test_raceline_disk_cache_returns_the_computed_line(tmp_path, monkeypatch) ->
     monkeypatch.setenv(resources.CACHE_SWITCH_ENV, "0")
     raceline_cache.cached_raceline(tr, params, None, compute)
     assert len(calls) == 3
+
+
+@pytest.mark.parametrize("k_crash", [0.0, 7.5])
+def test_crash_term_once_when_a_wall_ends_the_race(k_crash):
+    from mjrace.train.config import load_method_config
+
+    env = gym.make("mjrace/TimeTrial-v0", track="test-0", reward={"k_crash": k_crash},
+                   race={"end_on_wall_collision": True}).unwrapped  # fmt: skip
+    env.reset(seed=0)
+    crash = []
+    for _ in range(400):  # full throttle, full left lock: into the wall
+        _, r, term, trunc, info = env.step(np.array([1.0, 1.0]))
+        crash.append(info["reward_terms"]["crash"])
+        assert r == pytest.approx(sum(info["reward_terms"].values()))
+        if term or trunc:
+            break
+    assert term and info["end_reason"] == "wall_collision"
+    assert crash[-1] == -k_crash and all(c == 0.0 for c in crash[:-1])
+    env.close()
+    assert load_method_config("ours-crash-penalty").env["reward"]["k_crash"] == 10.0

@@ -25,7 +25,7 @@ from mjrace.sim.world import World
 from mjrace.task import assets as env_assets
 from mjrace.task.config import EnvConfig
 from mjrace.task.observation import OBS_FIELDS, Observer
-from mjrace.task.reward import TERMS, checkpoint_distance, reward_terms
+from mjrace.task.reward import FAULT_ENDS, TERMS, checkpoint_distance, reward_terms
 from mjrace.vehicle.car_mjcf import LidarLayout
 
 _ZERO_TERMS = dict.fromkeys(TERMS, 0.0)
@@ -287,6 +287,7 @@ class RaceCore:
                 alpha_r=alphas[k][1],
                 violation_sq=float(self.violation_sq[i]),
                 progress=float(ev.progress_delta[i]),
+                crashed=rec.done and rec.end_reason in FAULT_ENDS,  # ended in this step
             )
             terms[i] = t
             rewards[i] = sum(t.values())

@@ -20,6 +20,9 @@ Terms (names are the keys of ``info["reward_terms"]``; DESIGN.md "Rewards"):
                 shield runs).
 ``progress``    ``k_progress * ds``, metres of progress along the centerline. Not one of the
                 paper's terms: a dense shaping term, 0 in the paper's configuration.
+``crash``       ``-k_crash`` once, on the step the car's race ends by its own fault
+                (:data:`FAULT_ENDS`: a wall contact that ends the episode, off track, the
+                wrong way, stuck). Not one of the paper's terms: 0 in its configuration.
 ==============  ===========================================================================
 """
 
@@ -32,8 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjrace.sim.lidar import HIT_OPPONENT, HIT_WALL
+from mjrace.sim.race import EndReason
 
-TERMS = ("target", "time", "swerve", "wall", "opponent", "brake_slip", "constraint", "progress")
+TERMS = ("target", "time", "swerve", "wall", "opponent", "brake_slip", "constraint", "progress", "crash")
+#: The ends of a car's race that are its own fault, which the ``crash`` term penalises.
+FAULT_ENDS = (EndReason.WALL, EndReason.OFF_TRACK, EndReason.WRONG_WAY, EndReason.STUCK)
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,10 @@ class RewardConfig:
         k_slip: penalty weight on ``alpha_f^2 + alpha_r^2`` (radians^2) per step.
         k_constraint: penalty weight on the CBF violation ``C_right^2 + C_left^2`` per step.
         k_progress: reward per metre of progress (dense shaping; 0 follows the paper).
+        k_crash: penalty, once, when the car's race ends by its own fault (:data:`FAULT_ENDS`).
+            0 follows the paper, where such an end costs only the rewards the car would have
+            collected afterwards: at gamma 0.99 and 20 ms steps a horizon of ~2 s, cheap
+            against the speed that causes it.
         lane_width_m: lateral miss is measured in units of this width in ``d_tc``.
         speed_scale_mps: speed miss beyond the window is measured in units of this in ``d_tc``.
         violation_cap: the CBF violation ``C_right^2 + C_left^2`` is capped at this value in the
@@ -73,6 +83,7 @@ class RewardConfig:
     k_slip: float = 0.05
     k_constraint: float = 0.1
     k_progress: float = 0.1
+    k_crash: float = 0.0
     lane_width_m: float = 1.4
     speed_scale_mps: float = 4.0
     violation_cap: float = 100.0
@@ -105,6 +116,7 @@ def reward_terms(
     alpha_r: float,
     violation_sq: float,
     progress: float,
+    crashed: bool = False,
 ) -> dict[str, float]:
     """The reward terms of one car for one control step (their sum is the reward).
 
@@ -132,6 +144,8 @@ def reward_terms(
     t["brake_slip"] = -(cfg.k_brake if brake else 0.0) - cfg.k_slip * (alpha_f**2 + alpha_r**2)
     t["constraint"] = -cfg.k_constraint * min(violation_sq, cfg.violation_cap)
     t["progress"] = cfg.k_progress * progress
+    if crashed:
+        t["crash"] = -cfg.k_crash
     return t
 
 
@@ -156,6 +170,7 @@ def reward_bounds(
         + cfg.k_slip * slip_max
         + cfg.k_constraint * cfg.violation_cap
         + cfg.k_progress * max_step_m
+        + cfg.k_crash
     )
     high = cfg.k_target + cfg.k_progress * max_step_m
     return float(low), float(high)
