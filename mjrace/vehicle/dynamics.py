@@ -116,20 +116,12 @@ def body_forces(
     return fx, fy, mz
 
 
-def body_forces_jacobian(
-    c: Coeffs, vx: float, vy: float, w: float, d: float, delta: float, d_side: float = 1.0
-) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
-    """:func:`body_forces` and its Jacobian, analytically; scalar `math`.
-
-    Returns ``((F_x, F_y, M_z), (dF_x, dF_y, dM_z))`` where each ``dF`` is the 5-tuple of
-    partial derivatives with respect to ``(vx, vy, omega, d, delta)``. The forces are computed
-    with the same operations as :func:`body_forces` (the same bits). Where the model has a
-    kink the one-sided derivative is taken: at ``d = 0`` (the speed limiter acts only when the
-    throttle pushes in the direction of travel) the side of ``d_side``'s sign, at ``vx = 0``
-    the ``vx > 0`` side; at the limiter's cut-off (``g = 0``) the side where it is 0.
-    """
-    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll,
-     vlim, vl0, vlinv) = c  # fmt: skip
+def _longitudinal(c: Coeffs, vx: float, d: float, d_side: float) -> tuple[float, float, float]:
+    """``F_rx`` of :func:`body_forces` (the same operations, the same bits) and its partial
+    derivatives with respect to ``vx`` and ``d`` (one-sided at the kinks, see
+    :func:`body_forces_jacobian`)."""
+    cm1, cm2, croll, cd = c[10], c[11], c[12], c[13]
+    vroll, vlim, vl0, vlinv = c[18], c[19], c[20], c[21]
     speed = abs(vx)
     sg = 1.0 if vx >= 0.0 else -1.0  # d speed / d vx
     cmv = cm1 - cm2 * vx
@@ -147,7 +139,26 @@ def body_forces_jacobian(
     th = _tanh(vx / vroll)
     frx = drive - croll * th - cd * vx * abs(vx)
     frx_vx = drive_vx - croll * (1.0 - th * th) / vroll - 2.0 * cd * speed
-    frx_d = drive_d
+    return frx, frx_vx, drive_d
+
+
+def body_forces_jacobian(
+    c: Coeffs, vx: float, vy: float, w: float, d: float, delta: float, d_side: float = 1.0
+) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
+    """:func:`body_forces` and its Jacobian, analytically; scalar `math`.
+
+    Returns ``((F_x, F_y, M_z), (dF_x, dF_y, dM_z))`` where each ``dF`` is the 5-tuple of
+    partial derivatives with respect to ``(vx, vy, omega, d, delta)``. The forces are computed
+    with the same operations as :func:`body_forces` (the same bits). Where the model has a
+    kink the one-sided derivative is taken: at ``d = 0`` (the speed limiter acts only when the
+    throttle pushes in the direction of travel) the side of ``d_side``'s sign, at ``vx = 0``
+    the ``vx > 0`` side; at the limiter's cut-off (``g = 0``) the side where it is 0.
+    """
+    (m, iz, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, vkmin, tau, L, vroll,
+     vlim, vl0, vlinv) = c  # fmt: skip
+    speed = abs(vx)
+    sg = 1.0 if vx >= 0.0 else -1.0  # d speed / d vx
+    frx, frx_vx, frx_d = _longitudinal(c, vx, d, d_side)
     if speed >= vkin:
         lam, lam_vx = 1.0, 0.0
     elif speed <= vkmin:
@@ -262,21 +273,7 @@ def body_forces_jvp(
             ))  # fmt: skip
         return f, out
     sg = 1.0 if vx >= 0.0 else -1.0
-    cmv = cm1 - cm2 * vx
-    drive = cmv * d
-    drive_vx = -cm2 * d
-    drive_d = cmv
-    if speed > vl0 and (d if d != 0.0 else d_side) * vx > 0.0:
-        raw = (vlim - speed) * vlinv
-        if raw > 0.0:
-            drive_vx = drive_vx * raw - drive * vlinv * sg
-            drive_d = cmv * raw
-            drive *= raw
-        else:
-            drive = drive_vx = drive_d = 0.0
-    th = _tanh(vx / vroll)
-    frx = drive - croll * th - cd * vx * abs(vx)
-    frx_vx = drive_vx - croll * (1.0 - th * th) / vroll - 2.0 * cd * speed
+    frx, frx_vx, drive_d = _longitudinal(c, vx, d, d_side)
     sd = delta if vx >= 0.0 else -delta
     inv = 1.0 / speed
     qf = (w * lf + vy) / speed
