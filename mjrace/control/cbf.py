@@ -44,7 +44,7 @@ documented in ``docs/control.md`` with measurements):
   objective.
 
 **Evaluation.** With the built-in eq. 2 model everything the rows need that does not depend on
-the command is computed once per call (:meth:`CBFShield._prepare`): the Frenet rates, the
+the command is computed once per call (:meth:`mjrace.control.cbf_rows.BarrierRows.prepare`): the Frenet rates, the
 corners' offsets and their sines and cosines now and at the end of the hold (``e`` and ``mu``
 at the end of the hold are those of the Euler step, which do not depend on ``u``). A row set
 for one command then costs two :func:`~mjrace.vehicle.dynamics.body_forces` calls and a few
@@ -75,29 +75,15 @@ import scipy.sparse as sp
 
 from mjrace.control.agent import clip_action
 from mjrace.control.cbf_config import CBFConfig
+from mjrace.control.cbf_rows import BarrierRows, Local
 from mjrace.control.frenet import FrenetTable, wrap_angle
 from mjrace.errors import ConfigError
-from mjrace.vehicle.dynamics import body_forces, body_forces_jvp, model_coeffs
+from mjrace.vehicle.dynamics import body_forces, model_coeffs
 
 # OSQP statuses whose x is usable: solved, solved inaccurate, max iterations reached.
 _USABLE_STATUS = (1, 2, 7)
 
 AccelFn = Callable[[np.ndarray, np.ndarray, Any, float], Any]
-
-
-@dataclass
-class _Local:
-    """The car in the Frenet frame of the centerline, frozen geometry for one filter call."""
-
-    e: float
-    mu: float
-    vx: float
-    vy: float
-    om: float
-    kappa: float
-    w_left: float  # usable (margin already subtracted)
-    w_right: float
-    corners: tuple  # body (a, b) of the barrier corners L1, L2, R1, R2
 
 
 ScalarAcc = Callable[[float, float, float, float, float], tuple[float, float, float]]
@@ -151,6 +137,7 @@ class CBFShield:
         else:
             self._corners = ((0.0, half_w), (0.0, -half_w))
         self._s_hint: float | None = None
+        self._fast = BarrierRows(self.hold, self._delta_max)
         self._table = FrenetTable(self.track)
         self._scan_grid = tuple(float(v) for v in np.linspace(-1.0, 1.0, cfg.scan_points))
         self.set_t_s(self.t_s_init, self.tire_t_s_init)
@@ -171,7 +158,7 @@ class CBFShield:
         self.lambda2 = self.config.lambda2_0 * (1.0 - t)
         self._acc = self._make_acc()
         self._analytic = self.accelerations is None and not self.reference
-        self._coeffs = model_coeffs(self.car_params, self.tire_t_s)
+        self._fast.configure(model_coeffs(self.car_params, self.tire_t_s), self.lambda1, self.lambda2)
 
     def reset(self) -> None:
         """Forget the projection hint and the warm start (new episode)."""
@@ -263,7 +250,7 @@ class CBFShield:
         return low.solution.x, info.status_val, float(info.solve_time) * 1e6
 
     # ------------------------------------------------------------------ barrier
-    def _local(self, state: np.ndarray, s_hint: float | None) -> tuple[_Local, float]:
+    def _local(self, state: np.ndarray, s_hint: float | None) -> tuple[Local, float]:
         x, y, phi, vx, vy, om = state[:6].tolist()
         hint = s_hint if s_hint is not None else self._s_hint
         fp = self._table.project(x, y, hint)
@@ -275,7 +262,7 @@ class CBFShield:
         # their pair tells which way a yaw moment moves the footprint).
         sm, cm = math.sin(mu), math.cos(mu)
         order = sorted(self._corners, key=lambda c: c[0] * sm + c[1] * cm)
-        loc = _Local(
+        loc = Local(
             e=fp.e,
             mu=mu,
             vx=vx,
@@ -288,7 +275,7 @@ class CBFShield:
         )
         return loc, fp.s
 
-    def _psi(self, g: _Local, e: float, mu: float, vx: float, vy: float, om: float, acc):
+    def _psi(self, g: Local, e: float, mu: float, vx: float, vy: float, om: float, acc):
         """``psi`` of the four barrier corners (L1, L2, R1, R2), ``(h_left, h_right)`` (the
         smaller corner value per side), ``e_dot`` and ``mu_dot`` at a Frenet state."""
         ax, ay, aw = acc
@@ -323,7 +310,7 @@ class CBFShield:
                 hr = min(hr, h)
         return out, hl, hr, v_n, mu_dot
 
-    def _evaluate(self, g: _Local, d: float, s: float) -> list[float]:
+    def _evaluate(self, g: Local, d: float, s: float) -> list[float]:
         """The 8 ``psi`` rows (now L1 L2 R1 R2, end of hold L1 L2 R1 R2) for command ``(d, s)``.
 
         Without a hold time the end-of-hold values repeat the current ones.
@@ -341,257 +328,31 @@ class CBFShield:
         end, *_ = self._psi(g, g.e + H * e_dot, g.mu + H * mu_dot, vx1, vy1, om1, acc1)
         return now + end
 
-    # ------------------------------------------------------------------ fast rows (eq. 2)
-    def _prepare(self, g: _Local) -> None:
-        """Everything the rows need that does not depend on the command, once per call.
-
-        The expressions are those of :meth:`_psi` (the same operations, so the rows come out
-        with the same bits), split into the command-free part computed here and the part that
-        depends on the accelerations (:meth:`_rows`). At the end of the hold ``e`` and ``mu``
-        follow from the current rates only, so their sines, cosines and the corner offsets are
-        also per call.
-        """
-        kappa = g.kappa
-        l12 = self.lambda1 * self.lambda2
-        lsum = self.lambda1 + self.lambda2
-        H = self.hold
-        # now
-        mu = g.mu
-        sm, cm = math.sin(mu), math.cos(mu)
-        v_t = g.vx * cm - g.vy * sm
-        v_n = g.vx * sm + g.vy * cm
-        one_m = max(1.0 - kappa * g.e, 1e-3)
-        mu_dot = g.om - kappa * v_t / one_m
-        rest = -mu_dot * v_n / one_m + kappa * v_t * v_n / one_m**2
-        md2 = mu_dot * mu_dot
-        now = []  # per corner: dp, p mu'^2, lsum e_c', h
-        for k, (a, b) in enumerate(g.corners):
-            p = a * sm + b * cm
-            dp = a * cm - b * sm
-            ec_d = v_n + dp * mu_dot
-            h = g.w_left - (g.e + p) if k < 2 else g.w_right + (g.e + p)
-            now.append((dp, p * md2, lsum * ec_d, h))
-        self._h_now = (min(now[0][3], now[1][3]), min(now[2][3], now[3][3]))
-        # end of the hold: e and mu of the Euler step
-        e1 = g.e + H * v_n
-        mu1 = mu + H * mu_dot
-        sm1, cm1 = math.sin(mu1), math.cos(mu1)
-        one1 = max(1.0 - kappa * e1, 1e-3)
-        end = []  # per corner: p, dp, h
-        for k, (a, b) in enumerate(g.corners):
-            p = a * sm1 + b * cm1
-            dp = a * cm1 - b * sm1
-            h = g.w_left - (e1 + p) if k < 2 else g.w_right + (e1 + p)
-            end.append((p, dp, h))
-        c = self._coeffs
-        self._pf = (
-            c, c[0], c[1], self._delta_max, g.vx, g.vy, g.om, kappa, l12, lsum, H,
-            sm, cm, one_m, rest, mu_dot * v_t, *now[0], *now[1], *now[2], *now[3],
-            sm1, cm1, one1, *end[0], *end[1], *end[2], *end[3],
-        )  # fmt: skip
-        # The current state's share of body_forces (the rear tire, resistances, front slip
-        # angle without steering): the same operations, in the dynamic range only.
-        (_, _, lf, lr, bf, cf, df, br, cr, dr, cm1, cm2, croll, cd, vkin, _, _, _, vroll,
-         vlim, vl0, vlinv) = c  # fmt: skip
-        vx, vy, om = g.vx, g.vy, g.om
-        speed = abs(vx)
-        if speed >= vkin:
-            fry = dr * math.sin(cr * math.atan(br * math.atan((om * lr - vy) / speed)))
-            self._f0: tuple | None = (
-                cm1 - cm2 * vx,  # drive per unit throttle
-                vx if speed > vl0 else 0.0,  # limiter acts when d * this > 0
-                max(0.0, (vlim - speed) * vlinv),
-                croll * math.tanh(vx / vroll),
-                cd * vx * abs(vx),
-                vx >= 0.0,
-                math.atan((om * lf + vy) / speed),
-                fry, fry * lr, lf, bf, cf, df,
-            )  # fmt: skip
-        else:
-            self._f0 = None
-
-    def _forces0(self, d: float, delta: float) -> tuple[float, float, float]:
-        """body_forces at the current state (prepared by :meth:`_prepare`), same bits."""
-        f0 = self._f0
-        if f0 is None:
-            vx, vy, om = self._pf[4:7]
-            return body_forces(self._coeffs, vx, vy, om, d, delta)
-        cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
-        drive = cmv * d
-        if d * lim_vx > 0.0:
-            drive *= limf
-        frx = drive - roll - drag
-        af = (delta if fwd else -delta) - atq
-        ffy = df * math.sin(cf * math.atan(bf * af))
-        cosd = math.cos(delta)
-        return frx - ffy * math.sin(delta), fry + ffy * cosd, ffy * lf * cosd - frylr
-
-    def _rows(self, g: _Local, d: float, s: float) -> list[float]:
-        """The 8 ``psi`` rows for command ``(d, s)``: :meth:`_evaluate`'s values, from
-        :meth:`_prepare`'s per-call part (built-in model), else :meth:`_evaluate` itself."""
+    # ------------------------------------------------------------------ rows
+    def _rows(self, g: Local, d: float, s: float) -> list[float]:
+        """The 8 ``psi`` rows for command ``(d, s)``: :meth:`_evaluate`'s values, fast for the
+        built-in model (:class:`~mjrace.control.cbf_rows.BarrierRows`, prepared by
+        :meth:`_setup_call`), else :meth:`_evaluate` itself."""
         if not self._analytic:
             return self._evaluate(g, d, s)
-        return self._rows_many(d, (s,))[0]
+        return self._fast.rows_many(d, (s,))[0]
 
     def _rows_many(self, d: float, steering: tuple[float, ...]) -> list[list[float]]:
         """:meth:`_rows` for throttle ``d`` and each steering value (built-in model)."""
-        (c, m, iz, dmax, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
-         q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
-         sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
-        # Unrolled over the corners (L1 L2 R1 R2): per corner q = p'(mu), r = p mu'^2,
-        # t = lsum e_c', h; at the end of the hold P = p, Q = p', H = h.
-        f0 = self._f0
-        if f0 is not None:  # the current state's drive force does not depend on steering
-            cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
-            drive = cmv * d
-            if d * lim_vx > 0.0:
-                drive *= limf
-            frx = drive - roll - drag
-        sin, cos, atan = math.sin, math.cos, math.atan
-        out = []
-        for s in steering:
-            delta = s * dmax
-            if f0 is None:
-                fx, fy, mz = body_forces(c, vx, vy, om, d, delta)
-            else:  # _forces0, inline
-                ffy = df * sin(cf * atan(bf * ((delta if fwd else -delta) - atq)))
-                cosd = cos(delta)
-                fx, fy, mz = frx - ffy * sin(delta), fry + ffy * cosd, ffy * lf * cosd - frylr
-            ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
-            mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
-            base = ax * sm + ay * cm + mdvt
-            n0 = -l12 * (base + q0 * mu_dd - r0) - t0 + h0
-            n1 = -l12 * (base + q1 * mu_dd - r1) - t1 + h1
-            n2 = l12 * (base + q2 * mu_dd - r2) + t2 + h2
-            n3 = l12 * (base + q3 * mu_dd - r3) + t3 + h3
-            if H <= 0.0:
-                out.append([n0, n1, n2, n3, n0, n1, n2, n3])
-                continue
-            vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
-            fx, fy, mz = body_forces(c, vx1, vy1, om1, d, delta)
-            ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
-            v_t = vx1 * cm1 - vy1 * sm1
-            v_n = vx1 * sm1 + vy1 * cm1
-            mu_dot = om1 - kappa * v_t / one1
-            rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
-            mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
-            base = ax * sm1 + ay * cm1 + mu_dot * v_t
-            md2 = mu_dot * mu_dot
-            out.append([
-                n0, n1, n2, n3,
-                -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
-                -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
-                l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
-                l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
-            ])  # fmt: skip
-        return out
+        return self._fast.rows_many(d, steering)
 
     def _rows_jac(
-        self, g: _Local, d: float, s: float, steering: bool = True
+        self, g: Local, d: float, s: float, steering: bool = True
     ) -> tuple[list[float], list[list[float]]]:
         """:meth:`_rows` and ``d psi / d d`` (and ``d psi / d s`` when ``steering``) at
-        ``(d, s)``: ``(psi, [column_d, column_s])``, each column the 8 rows.
-
-        Built-in model: analytic, forward mode in the command directions through
-        :func:`~mjrace.vehicle.dynamics.body_forces_jvp`, the Euler step of the hold and
-        the Frenet kinematics (``psi`` with the same bits as :meth:`_rows`). Otherwise
-        :meth:`_evaluate` and :meth:`_gradient`'s finite differences.
-        """
+        ``(d, s)``: ``(psi, [column_d, column_s])``, each column the 8 rows. Built-in model:
+        analytic (:meth:`~mjrace.control.cbf_rows.BarrierRows.rows_jac`); otherwise
+        :meth:`_evaluate` and :meth:`_gradient`'s finite differences."""
         if not self._analytic:
             psi = self._evaluate(g, d, s)
             G = self._gradient(g, np.array([d, s]), psi, steering)
             return psi, G.T.tolist() if steering else [G[:, 0].tolist()]
-        (c, m, iz, dm, vx, vy, om, kappa, l12, lsum, H, sm, cm, one_m, rest, mdvt,
-         q0, r0, t0, h0, q1, r1, t1, h1, q2, r2, t2, h2, q3, r3, t3, h3,
-         sm1, cm1, one1, P0, Q0, H0, P1, Q1, H1, P2, Q2, H2, P3, Q3, H3) = self._pf  # fmt: skip
-        delta = s * dm
-        dirs = ((0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 0.0, dm))
-        f0 = self._f0
-        if f0 is None:
-            (fx, fy, mz), tf = body_forces_jvp(
-                c, vx, vy, om, d, delta, dirs if steering else dirs[:1]
-            )
-        else:  # _forces0 and its derivatives in d and delta (body_forces_jvp's, specialised)
-            cmv, lim_vx, limf, roll, drag, fwd, atq, fry, frylr, lf, bf, cf, df = f0
-            drive = cmv * d
-            drive_d = cmv
-            if (d if d != 0.0 else 1.0) * lim_vx > 0.0:
-                drive *= limf
-                drive_d = cmv * limf
-            xf = bf * ((delta if fwd else -delta) - atq)
-            inf_ = cf * math.atan(xf)
-            ffy = df * math.sin(inf_)
-            sdl, cosd = math.sin(delta), math.cos(delta)
-            frx = drive - roll - drag
-            fx, fy, mz = frx - ffy * sdl, fry + ffy * cosd, ffy * lf * cosd - frylr
-            tf = [(drive_d, 0.0, 0.0)]
-            if steering:
-                t_ffy = df * math.cos(inf_) * cf * bf / (1.0 + xf * xf) * (dm if fwd else -dm)
-                t_fy = cosd * t_ffy - ffy * sdl * dm
-                tf.append((-sdl * t_ffy - ffy * cosd * dm, t_fy, lf * t_fy))
-        ax, ay, aw = fx / m + vy * om, fy / m - vx * om, mz / iz
-        mu_dd = aw - kappa * ((cm * ax - sm * ay) / one_m + rest)
-        base = ax * sm + ay * cm + mdvt
-        psi = [
-            -l12 * (base + q0 * mu_dd - r0) - t0 + h0,
-            -l12 * (base + q1 * mu_dd - r1) - t1 + h1,
-            l12 * (base + q2 * mu_dd - r2) + t2 + h2,
-            l12 * (base + q3 * mu_dd - r3) + t3 + h3,
-        ]
-        # tangents of (vx', vy', omega') now, per command direction (throttle, steering)
-        ta0 = [(tfx / m, tfy / m, tmz / iz) for tfx, tfy, tmz in tf]
-        cols: list[list[float]] = []
-        for tax, tay, taw in ta0:
-            tmu_dd = taw - kappa * (cm * tax - sm * tay) / one_m
-            tbase = tax * sm + tay * cm
-            cols.append([
-                -l12 * (tbase + q0 * tmu_dd), -l12 * (tbase + q1 * tmu_dd),
-                l12 * (tbase + q2 * tmu_dd), l12 * (tbase + q3 * tmu_dd),
-            ])  # fmt: skip
-        if H <= 0.0:
-            return psi + psi, [col + col for col in cols]
-        vx1, vy1, om1 = vx + H * ax, vy + H * ay, om + H * aw
-        # tangents of the end-of-hold velocities and the command, per direction
-        t1 = [
-            (H * tax, H * tay, H * taw, d0[3], d0[4]) for (tax, tay, taw), d0 in zip(ta0, dirs)
-        ]
-        (fx, fy, mz), tf = body_forces_jvp(c, vx1, vy1, om1, d, delta, t1)
-        ax, ay, aw = fx / m + vy1 * om1, fy / m - vx1 * om1, mz / iz
-        v_t = vx1 * cm1 - vy1 * sm1
-        v_n = vx1 * sm1 + vy1 * cm1
-        mu_dot = om1 - kappa * v_t / one1
-        rest1 = -mu_dot * v_n / one1 + kappa * v_t * v_n / one1**2
-        mu_dd = aw - kappa * ((cm1 * ax - sm1 * ay) / one1 + rest1)
-        base = ax * sm1 + ay * cm1 + mu_dot * v_t
-        md2 = mu_dot * mu_dot
-        psi += [
-            -l12 * (base + Q0 * mu_dd - P0 * md2) - lsum * (v_n + Q0 * mu_dot) + H0,
-            -l12 * (base + Q1 * mu_dd - P1 * md2) - lsum * (v_n + Q1 * mu_dot) + H1,
-            l12 * (base + Q2 * mu_dd - P2 * md2) + lsum * (v_n + Q2 * mu_dot) + H2,
-            l12 * (base + Q3 * mu_dd - P3 * md2) + lsum * (v_n + Q3 * mu_dot) + H3,
-        ]  # fmt: skip
-        kn = kappa / one1
-        kn2 = kappa / one1**2
-        for (tvx, tvy, tom, _, _), (tfx, tfy, tmz), col in zip(t1, tf, cols):
-            tax1 = tfx / m
-            tay1 = tfy / m
-            taw1 = tmz / iz
-            tax1 += tvy * om1 + vy1 * tom
-            tay1 -= tvx * om1 + vx1 * tom
-            tv_t = tvx * cm1 - tvy * sm1
-            tv_n = tvx * sm1 + tvy * cm1
-            tmu_dot = tom - kn * tv_t
-            trest = -(tmu_dot * v_n + mu_dot * tv_n) / one1 + kn2 * (tv_t * v_n + v_t * tv_n)
-            tmu_dd = taw1 - kappa * ((cm1 * tax1 - sm1 * tay1) / one1 + trest)
-            tbase = tax1 * sm1 + tay1 * cm1 + tmu_dot * v_t + mu_dot * tv_t
-            tmd2 = 2.0 * mu_dot * tmu_dot
-            col += [
-                -lsum * (tv_n + Q0 * tmu_dot) - l12 * (tbase + Q0 * tmu_dd - P0 * tmd2),
-                -lsum * (tv_n + Q1 * tmu_dot) - l12 * (tbase + Q1 * tmu_dd - P1 * tmd2),
-                lsum * (tv_n + Q2 * tmu_dot) + l12 * (tbase + Q2 * tmu_dd - P2 * tmd2),
-                lsum * (tv_n + Q3 * tmu_dot) + l12 * (tbase + Q3 * tmu_dd - P3 * tmd2),
-            ]
-        return psi, cols
+        return self._fast.rows_jac(d, s, steering)
 
     def evaluate(self, state: np.ndarray, u: np.ndarray, s_hint: float | None = None) -> dict:
         """Barrier values and ``psi`` (now and at the end of the hold) of a command at a state."""
@@ -610,11 +371,11 @@ class CBFShield:
             "psi_right_end": min(psi[6], psi[7]) if self.hold > 0 else math.nan,
         }
 
-    def _setup_call(self, g: _Local) -> tuple[float, float]:
+    def _setup_call(self, g: Local) -> tuple[float, float]:
         """Per-call preparation; returns the closest corners' ``(h_left, h_right)``."""
         if self._analytic:
-            self._prepare(g)
-            return self._h_now
+            self._fast.prepare(g)
+            return self._fast.h_now
         _, h_l, h_r, _, _ = self._psi(g, g.e, g.mu, g.vx, g.vy, g.om, (0.0, 0.0, 0.0))
         return h_l, h_r
 
@@ -709,7 +470,7 @@ class CBFShield:
         info["active"] = d_out != d_ref or s_out != s_ref
         return self._finish(u_out, u_ref, psi_ref, psi_out, info)
 
-    def _gradient(self, g: _Local, u: np.ndarray, psi_u, steering: bool = True) -> np.ndarray:
+    def _gradient(self, g: Local, u: np.ndarray, psi_u, steering: bool = True) -> np.ndarray:
         """``d psi / d(d, s)`` by one-sided finite differences inside the box, ``(8, 2)``
         (the reference method; the steering column NaN unless ``steering``)."""
         h = self.config.fd_step
@@ -724,7 +485,7 @@ class CBFShield:
         return G
 
     def _scan(
-        self, g: _Local, d_ref: float, s_ref: float, psi_ref
+        self, g: Local, d_ref: float, s_ref: float, psi_ref
     ) -> tuple[tuple[float, float], list[float], float, list[list[float]]]:
         """Best command on a steering grid, each with its best throttle: the SQP's start.
 
