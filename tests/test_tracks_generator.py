@@ -106,3 +106,55 @@ def test_fast_scalar_frenet_matches_under_1mm():
         for hint in (si + 0.5, si - 5.0):
             s2, e2 = tr.project_near(float(x), float(y), hint)
             assert abs(tr.progress_delta(s2, si)) < 1e-3 and abs(e2 - ei) < 1e-3
+
+
+def _grade(track) -> float:
+    from mjrace.tracks.generator import profile_grade
+
+    s = np.linspace(0.0, track.length, 4000, endpoint=False)
+    return profile_grade(track.elevation(s), track.length)
+
+
+def test_cli_generates_elevation_and_banking_within_their_bounds(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    def generate(name: str, *extra: str) -> tuple[dict, object]:
+        out = tmp_path / name
+        res = subprocess.run([sys.executable, "-m", "mjrace", "track", "generate", "--seed", "31",
+                              "--out", str(out), *extra], capture_output=True, text=True, check=True)  # fmt: skip
+        return json.loads(res.stdout), read_tum(out)
+
+    summary, tr = generate("a.csv", "--elevation", "8", "--banking", "10")
+    assert tr.has_elevation and tr.has_banking
+    s = np.linspace(0.0, tr.length, 4000, endpoint=False)
+    z, bank = tr.elevation(s), tr.banking(s)
+    assert np.max(np.abs(z)) <= 8.0 + 1e-9 and np.ptp(z) > 2.0  # a real profile, within +-8 m
+    assert _grade(tr) <= 0.12 + 1e-3  # the default bound, whatever the length (286 m here)
+    assert 9.5 <= np.degrees(np.max(np.abs(bank))) <= 10.01  # to the CSV's 1e-6 rad precision
+    assert summary["max_grade"] <= 0.1201 and summary["max_bank_deg"] <= 10.0001
+    # seeded: the same command gives the same file; a flat command gives a flat track
+    generate("b.csv", "--elevation", "8", "--banking", "10")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    flat_summary, flat = generate("c.csv")
+    assert flat.is_flat and flat_summary["max_grade"] == 0.0
+    # a stricter grade flattens the profile further
+    _, gentle = generate("d.csv", "--elevation", "8", "--max-grade", "0.04")
+    assert _grade(gentle) <= 0.04 + 1e-3
+
+
+def test_the_registry_groups_stay_flat():
+    from mjrace.tracks.registry import get_track, track_names
+
+    for name in track_names("test") + track_names("val") + track_names("paper16")[:4]:
+        assert get_track(name).is_flat, name
+
+
+def test_generator_config_rejects_impossible_bounds():
+    with pytest.raises(TrackError, match="max_grade"):
+        GeneratorConfig(max_grade=0.0)
+    with pytest.raises(TrackError, match="elevation_amplitude_m"):
+        GeneratorConfig(elevation_amplitude_m=float("nan"))
+    with pytest.raises(TrackError, match="bank_max_rad"):
+        GeneratorConfig(bank_max_rad=1.0)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 
 def _load(args):
@@ -17,6 +18,8 @@ def _load(args):
 
 def _summary(track) -> dict:
     import numpy as np
+
+    from mjrace.tracks.generator import profile_grade  # lazy: start-up time
 
     s = track.sample(0.5)
     w = track.width_left(s) + track.width_right(s)
@@ -30,15 +33,20 @@ def _summary(track) -> dict:
         "n_points": int(len(track.points)),
         "has_elevation": bool(track.has_elevation),
         "has_banking": bool(track.has_banking),
+        "elevation_range_m": [round(float(np.min(track.elevation(s))), 3), round(float(np.max(track.elevation(s))), 3)],
+        "max_grade": round(profile_grade(track.elevation(s), float(track.length)), 4),
+        "max_bank_deg": round(float(np.degrees(np.max(np.abs(track.banking(s))))), 3),
         "valid": True,
     }
 
 
 def cmd_generate(args) -> int:
-    from mjrace.tracks.generator import generate_track  # lazy: start-up time
+    from mjrace.tracks.generator import GeneratorConfig, generate_track  # lazy: start-up time
     from mjrace.tracks.io import write_tum  # lazy: start-up time
 
-    track = generate_track(args.seed, args.direction, args.turns)
+    cfg = GeneratorConfig(elevation_amplitude_m=args.elevation, max_grade=args.max_grade,
+                          bank_max_rad=math.radians(args.banking))  # fmt: skip
+    track = generate_track(args.seed, args.direction, args.turns, config=cfg)
     write_tum(track, args.out)
     if args.png:
         from mjrace.tracks.plot import save_track_png  # lazy: start-up time
@@ -106,6 +114,23 @@ def _positive(text: str) -> float:
     return v
 
 
+def _non_negative(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be >= 0 and finite: {text!r}")
+    return v
+
+
+def _banking_deg(text: str) -> float:
+    v = _non_negative(text)
+    if v >= 45.0:
+        raise argparse.ArgumentTypeError(f"must be below 45 degrees: {text!r}")
+    return v
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("track", help="generate, check, export and plot tracks")
     sub = p.add_subparsers(dest="track_command", metavar="SUBCOMMAND")
@@ -117,6 +142,12 @@ def register(subparsers) -> None:
     g.add_argument("--turns", choices=("moderate", "steep"), default="moderate")
     g.add_argument("--out", required=True, help="output CSV")
     g.add_argument("--png", help="also write a top-down plot")
+    g.add_argument("--elevation", type=_non_negative, default=0.0, metavar="M",
+                   help="a smooth elevation profile within +-M metres (default 0: flat)")
+    g.add_argument("--max-grade", type=_positive, default=0.12, metavar="G",
+                   help="steepest slope of the profile, rise over run (default 0.12: 12%%)")
+    g.add_argument("--banking", type=_banking_deg, default=0.0, metavar="DEG",
+                   help="banking in the corners up to DEG degrees, raised outer edge (default 0)")
     g.set_defaults(func=cmd_generate)
 
     for name, func, hlp in (("check", cmd_check, "validate a track and print a JSON summary"),

@@ -22,6 +22,7 @@ the same track and the cw and ccw tracks of one seed are different shapes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,8 +65,12 @@ class GeneratorConfig:
         point_samples: samples of the candidate spline used for length, curvature and
             clearance.
         max_attempts: attempts before giving up (raises TrackError; never reached in practice).
-        elevation_amplitude_m: peak elevation change; 0 gives a flat track.
+        elevation_amplitude_m: peak elevation change: z stays within +-this many metres; 0 gives
+            a flat track.
         elevation_harmonics: number of sine harmonics of the (periodic) elevation profile.
+        max_grade: steepest slope of the elevation profile, rise over run (0.12: 12 %). A
+            profile steeper than this (short tracks, large amplitudes) is flattened to it, so
+            the amplitude is then an upper bound, whatever the track's length.
         bank_max_rad: banking in the tightest turn (raised outer edge), radians; banking is
             proportional to the curvature. 0 gives no banking.
     """
@@ -87,7 +92,16 @@ class GeneratorConfig:
     max_attempts: int = 2000
     elevation_amplitude_m: float = 0.0
     elevation_harmonics: int = 3
+    max_grade: float = 0.12
     bank_max_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.elevation_amplitude_m) and self.elevation_amplitude_m >= 0):
+            raise TrackError(f"elevation_amplitude_m must be finite and >= 0, got {self.elevation_amplitude_m}")
+        if not (0.0 < self.max_grade <= 1.0):
+            raise TrackError(f"max_grade must be in (0, 1] (rise over run), got {self.max_grade}")
+        if not (0.0 <= self.bank_max_rad < math.radians(45.0)):
+            raise TrackError(f"bank_max_rad must be in [0, 45 degrees), got {self.bank_max_rad}")
 
     def radius_range(self, turns: str) -> tuple[float, float]:
         """``(min, max)`` of the smallest centerline radius for a turn class."""
@@ -198,10 +212,22 @@ def generate_track(
             for h in range(1, cfg.elevation_harmonics + 1):
                 z += rng.normal() / h * np.sin(2 * np.pi * h * sp + rng.uniform(0, 2 * np.pi))
             z *= cfg.elevation_amplitude_m / max(np.max(np.abs(z)), 1e-9)
+            z *= min(1.0, cfg.max_grade / max(profile_grade(z, length), 1e-12))
         if cfg.bank_max_rad > 0:
             bank = -cfg.bank_max_rad * k_out / np.max(np.abs(k_out))
         try:
             track = Track(pts, half, half, z=z, bank=bank, name=name)
+            if z is not None:  # the spline between the samples may be a little steeper
+                fine = track.elevation(np.linspace(0.0, track.length, 8 * n_out, endpoint=False))
+                grade = profile_grade(fine, track.length)
+                if grade > cfg.max_grade:
+                    z = z * (cfg.max_grade / grade)
+                    track = Track(pts, half, half, z=z, bank=bank, name=name)
+            if bank is not None:  # and the banking a little higher than the samples
+                top = float(np.max(np.abs(track.banking(np.linspace(0.0, track.length, 8 * n_out)))))
+                if top > cfg.bank_max_rad:
+                    bank = bank * (cfg.bank_max_rad / top)
+                    track = Track(pts, half, half, z=z, bank=bank, name=name)
             validate_track(track, min_radius=r_lo)
         except TrackError:
             continue
@@ -211,6 +237,13 @@ def generate_track(
     raise TrackError(
         f"no valid {direction} {turns} track for seed {seed} in {cfg.max_attempts} attempts"
     )
+
+
+def profile_grade(z: np.ndarray, length: float) -> float:
+    """Steepest slope (rise over run) of a closed elevation profile sampled evenly over
+    ``length`` metres (central differences, wrapping around)."""
+    ds = length / len(z)
+    return float(np.max(np.abs(np.roll(z, -1) - np.roll(z, 1))) / (2.0 * ds))
 
 
 def oval_track(
