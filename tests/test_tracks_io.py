@@ -110,12 +110,15 @@ def _figure_eight(n=80, a=30.0):
 
 
 def test_figure_eight_is_rejected(tmp_path, capsys):
+    # 183 m: no room for a bridge's ramps (tests/test_crossings.py has one that gets a bridge)
     xy = _figure_eight()
     rows = [f"{x:.4f},{y:.4f},2.0,2.0" for x, y in xy]
     p = _write(tmp_path, rows, name="eight.csv")
-    with pytest.raises(TrackError, match=r"eight.csv.*intersect") as info:
+    with pytest.raises(TrackError, match=r"eight.csv.*no room for a bridge") as info:
         read_tum(p)
     assert "s=" in str(info.value)
+    with pytest.raises(TrackError, match=r"eight.csv.*crosses itself"):
+        read_tum(p, bridges=False)
     assert main(["track", "check", str(p)]) == 2
     err = capsys.readouterr().err
     assert "eight.csv" in err and "Traceback" not in err

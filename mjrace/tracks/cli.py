@@ -13,7 +13,7 @@ import math
 def _load(args):
     from mjrace.tracks.registry import load_track  # lazy: start-up time
 
-    return load_track(args.track, scale=args.scale)
+    return load_track(args.track, scale=args.scale, bridges=not getattr(args, "no_bridges", False))
 
 
 def _summary(track) -> dict:
@@ -63,7 +63,12 @@ def cmd_check(args) -> int:
     track = _load(args)
     if not str(args.track).lower().endswith(".csv"):
         validate_track(track)  # files are validated on reading
+    from mjrace.tracks.crossings import CrossingConfig, find_crossings  # lazy: start-up time
+
     out = _summary(track)
+    clearance = CrossingConfig().clearance_m * args.scale
+    out["crossings"] = [c.as_dict() | {"bridge": abs(c.separation_m) >= clearance - 1e-3}
+                        for c in find_crossings(track)]  # fmt: skip
     if track.import_notes:
         out["repairs"] = track.import_notes
     print(json.dumps(out, indent=2))
@@ -156,6 +161,9 @@ def register(subparsers) -> None:
         c = sub.add_parser(name, help=hlp)
         c.add_argument("track", help="TUM CSV file or registry name")
         c.add_argument("--scale", type=_positive, default=1.0, help="scale factor")
+        c.add_argument("--no-bridges", action="store_true",
+                       help="refuse a flat file whose centerline crosses itself instead of "
+                            "building a bridge over the crossing")  # fmt: skip
         if name == "mjcf":
             c.add_argument("--out", required=True, help="output directory")
         if name == "show":

@@ -17,12 +17,14 @@ line (1-based, as an editor shows it).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
 from mjrace.errors import TrackError
+from mjrace.tracks.crossings import add_bridges
 from mjrace.tracks.repair import narrow_folding_widths
 from mjrace.tracks.track import Track
 from mjrace.tracks.validate import ValidationConfig, validate_track
@@ -57,6 +59,7 @@ def read_tum(
     validate: bool = True,
     validation: ValidationConfig | None = None,
     repair_folds: bool = True,
+    bridges: bool = True,
 ) -> Track:
     """Read a TUM-format centerline CSV into a :class:`Track`.
 
@@ -71,6 +74,9 @@ def read_tum(
         repair_folds: narrow inner widths that would fold at kinks of the centerline
             (:func:`~mjrace.tracks.repair.narrow_folding_widths`) before validating; each change
             is listed in the track's ``import_notes``. ``False``: refuse such a file.
+        bridges: a flat file whose centerline crosses itself (Suzuka's figure eight) gets a
+            bridge over each crossing (:func:`~mjrace.tracks.crossings.add_bridges`, listed in
+            ``import_notes``). ``False``: refuse such a file, naming the crossing.
 
     Raises:
         TrackError: missing file, bad header, wrong column count, text/NaN/inf in a number
@@ -148,6 +154,10 @@ def read_tum(
             track, repairs = narrow_folding_widths(track)
             notes = [r.describe() for r in repairs]
         track.import_notes = notes
+        if bridges and track.is_flat:
+            c = (validation or FILE_VALIDATION).crossing  # heights scale with the track
+            c = dataclasses.replace(c, clearance_m=c.clearance_m * scale, margin_m=c.margin_m * scale)
+            track, _ = add_bridges(track, c)
         if validate:
             validate_track(track, config=validation or FILE_VALIDATION)
     except TrackError as exc:

@@ -126,8 +126,9 @@ def get_track(name: str) -> Track:
     return generate_track(sp.seed, sp.direction, sp.turns, name=name)
 
 
-def load_track(name_or_path: str | Path, scale: float = 1.0) -> Track:
-    """A registry name or a TUM CSV path, optionally scaled.
+def load_track(name_or_path: str | Path, scale: float = 1.0, bridges: bool = True) -> Track:
+    """A registry name or a TUM CSV path, optionally scaled; ``bridges`` as in
+    :func:`~mjrace.tracks.io.read_tum` (a flat file that crosses itself gets a bridge).
 
     A string that is not a registry name and does not look like a path (no ``.csv`` suffix, no
     path separator, not an existing file) raises :class:`UnknownNameError` listing valid names.
@@ -139,7 +140,7 @@ def load_track(name_or_path: str | Path, scale: float = 1.0) -> Track:
         return track if scale == 1.0 else track.scaled(scale)
     path = Path(text)
     if path.suffix.lower() == ".csv" or path.exists() or "/" in text or "\\" in text:
-        return read_tum(path, scale=scale)
+        return read_tum(path, scale=scale, bridges=bridges)
     raise UnknownNameError(
         f"unknown track {text!r}; valid names: {', '.join(SPECS)} (or a TUM CSV path)"
     )

@@ -7,7 +7,9 @@ A track is valid when
   curvature ``kappa / (1 - kappa e)``, which blows up (the boundary forms a cusp and reverses)
   when ``|kappa| * w_inner >= 1``;
 * neither boundary crosses itself and the left and right boundaries do not cross each other
-  (which catches figure-eights and parts of the track lying on top of each other).
+  (which catches figure-eights and parts of the track lying on top of each other), except where
+  the centerline crosses itself cleanly with the two roads separated in height (a bridge:
+  :mod:`mjrace.tracks.crossings`).
 
 Every failure raises :class:`~mjrace.errors.TrackError` naming the problem and the place along
 the centerline (``s`` in metres).
@@ -15,12 +17,13 @@ the centerline (``s`` in metres).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
 
 from mjrace.errors import TrackError
+from mjrace.tracks.crossings import Crossing, CrossingConfig, in_window, separated_crossings
 from mjrace.tracks.track import Track
 
 
@@ -35,11 +38,14 @@ class ValidationConfig:
             that validation stays fast (a 6 km track at 0.5 m would give 12k segments).
         fold_margin: the inner boundary folds when ``|kappa| * w_inner >= fold_margin``
             (1.0 is the exact cusp condition).
+        crossing: what makes a crossing of the centerline acceptable (a clean X, the roads
+            separated in height).
     """
 
     step_m: float = 0.5
     max_samples: int = 20000
     fold_margin: float = 1.0
+    crossing: CrossingConfig = field(default_factory=CrossingConfig)
 
 
 def _where(track: Track, s: float) -> str:
@@ -107,20 +113,47 @@ def validate_track(
     left, right = track.boundaries(step)
     n = len(s)
     seg_l, seg_r = _segments(left), _segments(right)
+    bridged = _BridgedPairs(track, cfg.crossing)
     for label, seg in (("left", seg_l), ("right", seg_r)):
-        ij = _crossing_pairs(seg, seg, True, n)
+        ij = bridged.drop(_crossing_pairs(seg, seg, True, n), s)
         if ij.shape[1]:
             a, b = sorted((float(s[ij[0, 0]]), float(s[ij[1, 0]])))
             raise TrackError(
                 f"track {name!r}: the {label} boundary intersects itself between "
                 f"s={a:.1f} m and s={b:.1f} m"
             )
-    ij = _crossing_pairs(seg_l, seg_r, False, n)
+    ij = bridged.drop(_crossing_pairs(seg_l, seg_r, False, n), s)
     if ij.shape[1]:
         raise TrackError(
             f"track {name!r}: the left boundary at s={float(s[ij[0, 0]]):.1f} m crosses the "
             f"right boundary at s={float(s[ij[1, 0]]):.1f} m"
         )
+
+
+class _BridgedPairs:
+    """Drops the boundary intersections that lie where a grade-separated crossing puts one
+    road over the other (found only once a boundary intersection asks for it)."""
+
+    def __init__(self, track: Track, config: CrossingConfig) -> None:
+        self.track, self.config = track, config
+        self.crossings: list[Crossing] | None = None
+
+    def drop(self, ij: np.ndarray, s: np.ndarray) -> np.ndarray:
+        if not ij.shape[1]:
+            return ij
+        if self.crossings is None:
+            # raises for a crossing without the clearance, naming it
+            self.crossings = separated_crossings(self.track, self.config)
+        crossings = self.crossings
+        L = self.track.length
+
+        def explained(a: float, b: float) -> bool:
+            return any((in_window(a, c.window_a, L) and in_window(b, c.window_b, L))
+                       or (in_window(b, c.window_a, L) and in_window(a, c.window_b, L))
+                       for c in crossings)  # fmt: skip
+
+        keep = [k for k in range(ij.shape[1]) if not explained(float(s[ij[0, k]]), float(s[ij[1, k]]))]
+        return ij[:, keep]
 
 
 def is_valid(track: Track, min_radius: float | None = None) -> bool:

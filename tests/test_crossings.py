@@ -1,0 +1,68 @@
+"""Tracks that cross themselves: the crossing report, the bridge on import, clean-X refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mjrace.cli import main
+from mjrace.errors import TrackError
+from mjrace.tracks.crossings import CrossingConfig, find_crossings
+from mjrace.tracks.io import read_tum
+from mjrace.tracks.registry import get_track
+
+
+def _figure_eight(path, radius: float = 80.0, squash: float = 1.0, n: int = 400, shift: int = 0):
+    """A lemniscate of Gerono (crossing at the origin, 90 degrees when squash = 1), as TUM CSV;
+    ``shift`` starts the file that many points later (the crossing away from s = 0)."""
+    t = np.roll(np.linspace(0.0, 2 * np.pi, n, endpoint=False), -shift)
+    x, y = radius * np.sin(t), squash * radius * np.sin(t) * np.cos(t)
+    rows = "\n".join(f"{a:.6f},{b:.6f},4.0,4.0" for a, b in zip(x, y))
+    path.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + rows + "\n")
+    return path
+
+
+@pytest.mark.parametrize("shift", [0, 37])
+def test_flat_figure_eight_gets_one_bridge_at_a_bounded_grade(tmp_path, shift):
+    tr = read_tum(_figure_eight(tmp_path / "f8.csv", shift=shift))
+    (c,) = find_crossings(tr)
+    assert c.angle_deg == pytest.approx(90.0, abs=1.0)
+    assert abs(c.s_b - c.s_a) == pytest.approx(tr.length / 2, rel=0.02)  # the two branches
+    assert abs(c.separation_m) >= CrossingConfig().clearance_m - 1e-3
+    s = np.linspace(0.0, tr.length, 20000, endpoint=False)
+    z = tr.elevation(s)
+    grade = np.max(np.abs(np.roll(z, -1) - np.roll(z, 1))) / (2 * (s[1] - s[0]))
+    assert grade <= 0.06 + 1e-3 and np.min(z) > -1e-3
+    # the lower branch stays on the ground over the crossing, the upper one is on the deck
+    assert np.max(np.abs(tr.elevation(np.linspace(*c.window_a, 20)))) < 1e-3 or \
+        np.max(np.abs(tr.elevation(np.linspace(*c.window_b, 20)))) < 1e-3
+    assert any("bridge" in note for note in tr.import_notes)
+
+
+def test_without_bridges_the_crossing_is_a_clear_error(tmp_path):
+    path = _figure_eight(tmp_path / "f8.csv")
+    with pytest.raises(TrackError, match=r"crosses itself at s=.* m and s=.* m with 0.00 m of vertical"):
+        read_tum(path, bridges=False)
+
+
+def test_shallow_crossing_is_refused_naming_where(tmp_path):
+    path = _figure_eight(tmp_path / "thin.csv", squash=0.15)
+    with pytest.raises(TrackError, match=r"meets itself at 1\d.\d degrees, not a clean crossing"):
+        read_tum(path)
+
+
+def test_track_check_reports_the_crossing_and_no_bridges_refuses(tmp_path, capsys):
+    path = _figure_eight(tmp_path / "f8.csv")
+    assert main(["track", "check", str(path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["crossings"]) == 1 and out["crossings"][0]["bridge"] is True
+    assert out["crossings"][0]["separation_m"] >= 4.499 and out["max_grade"] <= 0.0601
+    assert main(["track", "check", str(path), "--no-bridges"]) == 2
+    assert "crosses itself" in capsys.readouterr().err
+
+
+def test_tracks_without_crossings_report_none():
+    for name in ("test-0", "test-1", "oval"):
+        assert find_crossings(get_track(name)) == []
