@@ -98,3 +98,23 @@ def test_update_threads_switch_between_collecting_and_updating() -> None:
         torch.set_num_threads(before)
     with pytest.raises(ConfigError, match="update_threads"):
         load_method_config("ours", {"training.update_threads": -2})
+
+
+def test_training_env_info_is_lean_until_the_episode_ends() -> None:
+    from mjrace.train.trainer import _make_env
+
+    env = _fns(1)[0]()
+    full = _make_env(load_method_config("ours", {"env.target": {"source": "raceline"},
+                                                 "env.race": {"max_time_s": 1.0}}), "test-0", 0.5, 10)()  # fmt: skip
+    full.full_info = True
+    seen_full = False
+    for _ in range(60):
+        _, r, term, trunc, info = env.step(np.array([0.6, 0.0]))
+        _, r2, *_, info2 = full.step(np.array([0.6, 0.0]))
+        assert r == r2  # the same episode either way
+        seen_full = seen_full or "reward_terms" in info2
+        if term or trunc:
+            assert set(info) == {"episode_stats", "end_reason"} and info["episode_stats"]["terms"]
+            break
+        assert info == {}
+    assert (term or trunc) and seen_full

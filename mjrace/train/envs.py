@@ -7,6 +7,11 @@ per-episode statistics for the logs.
 worker through ``VecEnv.env_method``: :meth:`set_curriculum`, :meth:`get_curriculum`,
 :meth:`set_snapshots`. At the end of an episode ``info["episode_stats"]`` holds the sum of every
 reward term, the mean CBF interference, the lap times and the end reason.
+
+The ``info`` of the other steps is empty: the trainer reads only the episode statistics, and
+every worker's ``DummyVecEnv`` deep-copies each info and pickles it to the learner at every step
+(two dicts of race figures and the reward terms per env: ~15 % of a batched worker's step).
+``TrainingEnv(..., full_info=True)`` passes the environment's info through.
 """
 
 from __future__ import annotations
@@ -24,9 +29,10 @@ from mjrace.train.opponents import PoolOpponent
 class TrainingEnv(gym.Wrapper):
     """A training environment of a method (see the module docstring)."""
 
-    def __init__(self, method, track: str, t_s: float, solo: bool = False) -> None:
+    def __init__(self, method, track: str, t_s: float, solo: bool = False, full_info: bool = False) -> None:
         self.opponent = PoolOpponent(method.pool_config())
         self.solo = solo
+        self.full_info = full_info
         env: RaceEnv
         if solo:  # alone on the track (the observation keeps the head-to-head layout)
             env = TimeTrialEnv(config=method.env_config(track=track, t_s=float(t_s), n_cars=1))
@@ -76,17 +82,20 @@ class TrainingEnv(gym.Wrapper):
             self._sums[k] += v
         self._interference += float(self.core.interference[0])
         self._steps += 1
-        if terminated or truncated:
-            info["episode_stats"] = {
-                "terms": dict(self._sums),
-                "interference": self._interference / max(1, self._steps),
-                "lap_times": list(info.get("lap_times_s", [])),
-                "laps": int(info.get("lap", 0)),
-                "progress_m": float(info.get("progress_m", 0.0)),
-                "end_reason": info.get("end_reason"),
-                "opponent": "none" if self.solo else self.opponent.current_name,
-                "track": self.track_name,
-                "t_s": float(self.core.world.t_s),
-                "raceline_lap_s": float(getattr(self.core.raceline, "lap_time", np.nan)),
-            }
+        if not (terminated or truncated):
+            return obs, reward, terminated, truncated, info if self.full_info else {}
+        info["episode_stats"] = {
+            "terms": dict(self._sums),
+            "interference": self._interference / max(1, self._steps),
+            "lap_times": list(info.get("lap_times_s", [])),
+            "laps": int(info.get("lap", 0)),
+            "progress_m": float(info.get("progress_m", 0.0)),
+            "end_reason": info.get("end_reason"),
+            "opponent": "none" if self.solo else self.opponent.current_name,
+            "track": self.track_name,
+            "t_s": float(self.core.world.t_s),
+            "raceline_lap_s": float(getattr(self.core.raceline, "lap_time", np.nan)),
+        }
+        if not self.full_info:
+            info = {"episode_stats": info["episode_stats"], "end_reason": info.get("end_reason")}
         return obs, reward, terminated, truncated, info
