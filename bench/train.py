@@ -1,10 +1,12 @@
 """Training throughput: env steps/s including PPO updates, and the env / learner split.
 
 Runs a few PPO rollouts+updates of a method with its full configuration (8 x 128 MLP) for each
-vector-env kind (SubprocVecEnv and DummyVecEnv, 16 envs by default) and prints JSON: steps/s
-overall, seconds per rollout spent collecting (env + policy inference) and updating (learner).
+vector-env kind (the batched one, SubprocVecEnv and DummyVecEnv, 16 envs by default) and prints
+JSON: steps/s overall, seconds per rollout spent collecting (env + policy inference) and
+updating (learner). The kinds run one after another in the same process: their ratios are the
+comparison (the machine is shared).
 
-    python bench/train.py [--method ours] [--envs 16] [--rollouts 3] [--kinds subproc,dummy]
+    python bench/train.py [--method ours] [--envs 16] [--rollouts 3] [--kinds batched,subproc,dummy]
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ def main() -> None:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--rollouts", type=int, default=3)
-    ap.add_argument("--kinds", default="subproc,dummy")
+    ap.add_argument("--kinds", default="batched,subproc,dummy")
     a = ap.parse_args()
     res = {"method": a.method, "cpus": os.cpu_count(),
            "results": [run(a.method, k, a.envs, a.rollouts) for k in a.kinds.split(",")]}
