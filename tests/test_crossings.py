@@ -66,3 +66,17 @@ def test_track_check_reports_the_crossing_and_no_bridges_refuses(tmp_path, capsy
 def test_tracks_without_crossings_report_none():
     for name in ("test-0", "test-1", "oval"):
         assert find_crossings(get_track(name)) == []
+
+
+def test_racing_line_on_a_bridged_figure_eight_keeps_to_its_branches(tmp_path):
+    from mjrace.raceline import compute_raceline
+    from mjrace.raceline.clearance import path_clearance
+
+    tr = read_tum(_figure_eight(tmp_path / "f8.csv"))
+    line = compute_raceline(tr, car="formula")
+    width = line.width
+    # measured branch by branch: the other road, under or over the bridge, is not a boundary
+    clear = path_clearance(tr, line.path, 0.1)
+    assert clear.min >= 0.5 * width - 0.02
+    assert np.max(np.abs(clear.e)) <= 4.0  # every sample projected onto its own branch
+    assert 10.0 < line.lap_time < 60.0 and np.all(np.isfinite(line.vx))

@@ -18,10 +18,16 @@ side is tightened) and the QP is solved again from the current line. One to thre
 real tracks. Tightening only where the line is short costs less lap time than raising every
 bound a priori where the widths narrow between samples (tried: up to 0.9 % slower on a track
 with noisy widths, no better clearance).
+
+On a track that crosses itself (a bridge, :mod:`mjrace.tracks.crossings`) the two branches lie
+on top of each other in the plan: each sample is projected onto its own branch (the hint follows
+the line) and measured against its own road's boundaries only (the other branch's boundary
+points inside the crossing are left out).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -32,6 +38,7 @@ from scipy.spatial import cKDTree
 from mjrace.errors import RacelineError
 from mjrace.raceline.config import RacelineConfig
 from mjrace.raceline.mincurv import Corridor
+from mjrace.tracks.crossings import crossings_of, in_window
 from mjrace.tracks.track import Track
 
 #: Nearest boundary vertices whose adjacent segments are searched for the nearest point.
@@ -73,12 +80,52 @@ class Clearance:
 def boundary_polylines(track: Track, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Closed left and right boundary polylines sampled every ``step`` metres and at the track's
     own points (where the piecewise-linear widths have their kinks)."""
+    left, right, _ = _boundary_samples(track, step)
+    return left, right
+
+
+def _boundary_samples(track: Track, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = max(8, int(np.ceil(track.length / step)))
     s = np.union1d(np.linspace(0.0, track.length, n, endpoint=False), track.s_points)
     c, nrm = track.xy(s), track.normal(s)
     left = c + track.width_left(s)[:, None] * nrm
     right = c - track.width_right(s)[:, None] * nrm
-    return left, right
+    return left, right, s
+
+
+#: Where a boundary point is moved to leave it out of a distance (far from every track).
+_FAR = 1e12
+
+
+def _without(poly: np.ndarray, s_poly: np.ndarray, window: tuple[float, float], length: float) -> np.ndarray:
+    """``poly`` with its points whose ``s`` lies in ``window`` moved far away (so that no
+    segment through them is ever the nearest), keeping the polyline closed."""
+    out = poly.copy()
+    drop = np.array([in_window(float(v), window, length) for v in s_poly])
+    out[drop] = _FAR + np.arange(int(drop.sum()))[:, None]
+    return out
+
+
+def _line_s(track: Track, pts: np.ndarray, crossings: list) -> np.ndarray:
+    """Centerline ``s`` of the points of a closed line sampled in order, each projected near
+    a hint that follows the line (a plain projection jumps to the other branch at a crossing).
+    The hint is anchored at a sample far from every crossing and carried along the line by the
+    projection's own steps, the jumps replaced by a typical step."""
+    s0, e0 = track.to_frenet(pts)
+    L = track.length
+    ds = (np.roll(s0, -1) - s0 + 0.5 * L) % L - 0.5 * L
+    typical = float(np.median(np.abs(ds)))
+    ds = np.where(np.abs(ds) > 10.0 * max(typical, 1e-9), np.median(ds), ds)
+    cum = np.concatenate([[0.0], np.cumsum(ds[:-1])])
+    span = 2.0 * float(np.max(track.widths_at_points))
+    far = [k for k in range(0, len(pts), max(1, len(pts) // 64))
+           if not any(in_window(float(s0[k]), (c.window_a[0] - span, c.window_a[1] + span), L)
+                      or in_window(float(s0[k]), (c.window_b[0] - span, c.window_b[1] + span), L)
+                      for c in crossings)]  # fmt: skip
+    k = far[0] if far else 0
+    hint = (s0[k] + cum - cum[k]) % L
+    s, _ = track.to_frenet(pts, s_hint=hint)
+    return s
 
 
 def _distance_to_polyline(
@@ -118,22 +165,42 @@ def _distance_to_polyline(
 
 
 def points_clearance(
-    track: Track, xy: np.ndarray, step: float = 0.1, near: float = np.inf
+    track: Track, xy: np.ndarray, step: float = 0.1, near: float = np.inf, ordered: bool = False
 ) -> Clearance:
     """Distances of the points ``xy`` (``(M, 2)``) to the boundaries of ``track``, whose
-    polylines are sampled every ``step`` metres (and at the track's points).
+    polylines are sampled every ``step`` metres (and at the track's points). ``ordered``: the
+    points are a closed line sampled in order (so that, where the track crosses itself, each
+    is projected onto its own branch).
 
     Distances up to ``near`` are measured (Euclidean, to the nearest boundary segment); points
     farther from a boundary get their gap to it along the centerline normal, which is never
     shorter. The default measures every point.
     """
     pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-    left, right = boundary_polylines(track, step)
-    s, e = track.to_frenet(pts)
+    left, right, s_poly = _boundary_samples(track, step)
+    crossings = crossings_of(track)
+    if crossings and ordered:
+        s = _line_s(track, pts, crossings)
+        s, e = track.to_frenet(pts, s_hint=s)
+    else:
+        s, e = track.to_frenet(pts)
     gap_l = track.width_left(s) - e
     gap_r = track.width_right(s) + e
     dl = _distance_to_polyline(pts, left, near, np.abs(gap_l))
     dr = _distance_to_polyline(pts, right, near, np.abs(gap_r))
+    L = track.length
+    for c in crossings:  # measured against their own branch's road only
+        # around the crossing, out to where the other road is farther than ``near`` anyway
+        reach = (near if np.isfinite(near) else 2.0 * float(np.max(track.widths_at_points))) / math.sin(
+            math.radians(c.angle_deg))
+        win_a = (c.window_a[0] - reach, c.window_a[1] + reach)
+        win_b = (c.window_b[0] - reach, c.window_b[1] + reach)
+        for mine, other in ((win_a, win_b), (win_b, win_a)):
+            here = np.flatnonzero([in_window(float(v), mine, L) for v in s])
+            if len(here):
+                q = pts[here]
+                dl[here] = _distance_to_polyline(q, _without(left, s_poly, other, L), near, np.abs(gap_l[here]))
+                dr[here] = _distance_to_polyline(q, _without(right, s_poly, other, L), near, np.abs(gap_r[here]))
     return Clearance(s, e, np.where(gap_l < 0, -dl, dl), np.where(gap_r < 0, -dr, dr))
 
 
@@ -142,7 +209,7 @@ def path_clearance(
 ) -> Clearance:
     """:func:`points_clearance` of a closed line (a :class:`Track` through its points, e.g.
     ``Raceline.path``) sampled every ``step`` metres along its own arc length."""
-    return points_clearance(track, path.xy(path.sample(step)), step, near)
+    return points_clearance(track, path.xy(path.sample(step)), step, near, ordered=True)
 
 
 def tighten_corridor(

@@ -137,6 +137,16 @@ def find_crossings(track: Track, config: CrossingConfig | None = None) -> list[C
     return sorted(found, key=lambda c: c.s_a)
 
 
+def crossings_of(track: Track) -> list[Crossing]:
+    """:func:`find_crossings` with the default settings, computed once per track object (a
+    Track does not change after it is built)."""
+    cached = getattr(track, "_crossings_default", None)
+    if cached is None:
+        cached = find_crossings(track)
+        track._crossings_default = cached  # type: ignore[attr-defined]
+    return cached
+
+
 def _separation(track: Track, win_a: tuple[float, float], win_b: tuple[float, float]) -> float:
     """Smallest height of branch b over branch a across their overlap windows (signed)."""
     za = track.elevation(np.linspace(*win_a, 25))
