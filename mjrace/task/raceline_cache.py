@@ -6,7 +6,7 @@ profile); so did every tournament worker and every ``mjrace race``. The line dep
 the track (centerline, widths, elevation and banking), the car's parameters, the width kept
 clear and the code that computes it, so :func:`cached_raceline` keys a pickle of it on a hash
 of exactly these: the track's arrays, the car's parameters, the width, and the source of the
-``mjrace.raceline`` package and of the track model (any code change there misses the cache).
+``mjrace.raceline`` package, of the track model and of its crossings (any code change there misses the cache).
 A hit returns the very same floats as a fresh computation (a pickle round trip is exact).
 
 The folder is ``racelines/`` in :func:`mjrace.resources.cache_root` (``$MJRACE_CACHE_DIR`` or
@@ -46,7 +46,8 @@ def cache_dir() -> Path | None:
 def _code_hash() -> str:
     """Hash of the source files whose change can change a racing line."""
     h = hashlib.sha256()
-    files = sorted(Path(raceline_pkg.__file__).parent.glob("*.py")) + [Path(track_module.__file__)]
+    tracks = Path(track_module.__file__).parent
+    files = sorted(Path(raceline_pkg.__file__).parent.glob("*.py")) + [tracks / "track.py", tracks / "crossings.py"]
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())
