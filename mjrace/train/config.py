@@ -138,7 +138,8 @@ class TrainingConfig:
         workers: worker processes of the ``batched`` vector env; 0 = one per CPU core this
             process may use (at most one per environment).
         update_threads: torch threads of the PPO update (collecting uses one: the workers
-            need the cores then); 0 = one per CPU core this process may use.
+            need the cores then); 0 = the cores the run keeps busy while collecting (its
+            batched workers, its subproc envs, 1 for dummy: ``vec_env.run_cores``).
     """
 
     total_steps: int

@@ -101,19 +101,13 @@ def run_name(method: str, seed: int) -> str:
 
 
 def run_cpus(method_cfg) -> float:
-    """The CPU cores a training run keeps busy: one per environment process of a ``subproc``
-    vector env, one per worker of a ``batched`` one (``training.workers``, or one per core of
-    this machine when 0), else one (the learner's update runs while the workers wait)."""
-    t = method_cfg.training
-    if t.n_envs <= 1:
-        return 1.0
-    if t.vec_env == "subproc":
-        return float(t.n_envs)
-    if t.vec_env == "batched":
-        from mjrace.train.vec_env import default_workers
+    """The CPU cores a training run keeps busy (:func:`mjrace.train.vec_env.run_cores`): one per
+    environment process of a ``subproc`` vector env, one per worker of a ``batched`` one
+    (``training.workers``, or one per core of this machine when 0), else one (the learner's
+    update runs while the workers wait)."""
+    from mjrace.train.vec_env import run_cores
 
-        return float(min(t.workers, t.n_envs) if t.workers else default_workers(t.n_envs))
-    return 1.0
+    return float(run_cores(method_cfg.training))
 
 
 def run_status(run: Path) -> tuple[str, int]:

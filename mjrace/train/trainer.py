@@ -43,7 +43,7 @@ from mjrace.train.callbacks import (
 from mjrace.train.config import MethodConfig, load_method_config
 from mjrace.train.curriculum import CurriculumCallback, Schedule
 from mjrace.train.envs import TrainingEnv
-from mjrace.train.vec_env import cpu_cores
+from mjrace.train.vec_env import run_cores
 from mjrace.vehicle import callback as tire_callback
 
 
@@ -215,7 +215,7 @@ def train(
         model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
         cur = CurriculumCallback(schedule, cfg.curriculum.tire, cfg.curriculum.cbf)
         ckpt = CheckpointCallback(out, cfg, state)
-        threads = UpdateThreadsCallback(cfg.training.update_threads or cpu_cores())
+        threads = UpdateThreadsCallback(cfg.training.update_threads or run_cores(cfg.training))
         cbs = [cur, StatsCallback(out, cur, done), EvalCallback(out, cfg, state, cur, done), ckpt, threads]
         if progress:
             cbs.append(ProgressBarCallback(total, done))

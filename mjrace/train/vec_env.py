@@ -43,6 +43,21 @@ def default_workers(n_envs: int) -> int:
     return max(1, min(n_envs, cpu_cores()))
 
 
+def run_cores(training) -> int:
+    """The CPU cores a training run keeps busy (``training`` a
+    :class:`~mjrace.train.config.TrainingConfig`): one per environment process of a ``subproc``
+    vector env, one per worker of a ``batched`` one (``workers``, or one per core when 0), else
+    one. The PPO update gets as many torch threads (``update_threads: 0``), so that runs side by
+    side do not each take every core."""
+    if training.n_envs <= 1:
+        return 1
+    if training.vec_env == "subproc":
+        return int(training.n_envs)
+    if training.vec_env == "batched":
+        return min(training.workers, training.n_envs) if training.workers else default_workers(training.n_envs)
+    return 1
+
+
 def split(n_envs: int, n_workers: int) -> list[range]:
     """Contiguous slices of the environment indices, one per worker, sizes differing by <= 1."""
     base, extra = divmod(n_envs, n_workers)

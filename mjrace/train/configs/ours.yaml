@@ -42,7 +42,7 @@ training:
   # episodes as subproc (one process per env) or dummy, less wall time on few cores
   vec_env: batched
   workers: 0          # 0: one per CPU core
-  update_threads: 0   # torch threads of the PPO update (0: one per CPU core); collecting uses 1
+  update_threads: 0   # torch threads of the PPO update (0: as many as the run's workers); collecting uses 1
   seed: 0
   checkpoint_every: 50000
   snapshot_every: 100000
