@@ -179,6 +179,12 @@ def _clamp(x: float) -> float:
     return _CTRL_HI if x > _CTRL_HI else (_CTRL_LO if x < _CTRL_LO else x)
 
 
+def _forward(name: str) -> property:
+    """A read-only property of :class:`NativeTireForces` that reads its reference's ``name``."""
+    return property(lambda self: getattr(self.reference, name),
+                    doc=f"The reference :class:`TireForces`' ``{name}``.")  # fmt: skip
+
+
 class NativeTireForces:
     """The forces of :class:`TireForces`, computed by native code inside ``mj_step``.
 
@@ -208,25 +214,13 @@ class NativeTireForces:
             r.body_ids, r.dof_adr, r.ctrl_adr, r.coeffs, r.delta_max
         )
 
-    @property
-    def data(self) -> mujoco.MjData:
-        return self.reference.data
-
-    @property
-    def body_ids(self) -> list[int]:
-        return self.reference.body_ids
-
-    @property
-    def dof_adr(self) -> list[int]:
-        return self.reference.dof_adr
-
-    @property
-    def ctrl_adr(self) -> list[int]:
-        return self.reference.ctrl_adr
-
-    @property
-    def delta_max(self) -> list[float]:
-        return self.reference.delta_max
+    # read through to the reference (the same car layout)
+    data = _forward("data")
+    body_ids = _forward("body_ids")
+    dof_adr = _forward("dof_adr")
+    ctrl_adr = _forward("ctrl_adr")
+    delta_max = _forward("delta_max")
+    inputs = _forward("inputs")
 
     @property
     def coeffs(self) -> list[Coeffs]:
@@ -236,10 +230,6 @@ class NativeTireForces:
     def coeffs(self, value: Sequence[Coeffs]) -> None:
         native_tire.set_coeffs(self.prm, list(value), self.reference.delta_max)
         self.reference.coeffs = list(value)
-
-    @property
-    def inputs(self) -> list[tuple[float, float]]:
-        return self.reference.inputs
 
     def __call__(self) -> None:
         self.reference()
