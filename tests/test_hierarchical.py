@@ -335,6 +335,7 @@ def test_mcts_lqr_plans_around_a_near_rival_and_keeps_the_line_otherwise(s_ego, 
         s_r = s_ego + gap
         states = np.array([_state(track, s_ego, float(raceline.offset_at(s_ego)), 10.0),
                            _state(track, s_r, float(raceline.offset_at(s_r)), 3.0)])
+        states[0, 2] = agent._raceline_path.at(s_ego)[1]  # on the line, heading along it
         action = np.asarray(agent.act(AgentObservation(states=states, index=0, time=2.0)))
         assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
         path = agent._path

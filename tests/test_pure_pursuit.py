@@ -73,3 +73,36 @@ def test_bad_pure_pursuit_settings():
         PurePursuitConfig(lookahead_min=5.0, lookahead_max=2.0)
     with pytest.raises(ConfigError):
         PurePursuitAgent(bogus=1)
+
+
+def test_pure_pursuit_tracks_a_planners_path_as_the_hierarchical_low_level():
+    """``HierarchicalAgent(low_level="pure-pursuit")`` hands it plan paths and NaN lane targets:
+    it follows the path (finite commands, a finished lap), not a NaN lane."""
+    from mjrace.control.hierarchical import HierarchicalAgent
+    from mjrace.eval.race_runner import RaceSetup, agent_actions, prepare_race
+
+    core, agents = prepare_race(RaceSetup(track="test-0", car="h2h", agents=("pp",), laps=1, seed=0),
+                                agents=[HierarchicalAgent(low_level="pure-pursuit")])
+    acts = np.zeros((1, 2))
+    while not core.race.finished:
+        agent_actions(core, agents, acts)
+        assert np.all(np.isfinite(acts))
+        core.step(acts)
+    rec = core.race.records[0]
+    assert rec.laps_completed == 1 and rec.wall_collisions == 0
+
+
+def test_rear_slip_guard_caps_the_throttle_when_the_rear_slides(setup):
+    track, world, raceline = setup
+    agent = PurePursuitAgent()
+    agent.reset(AgentContext(track=track, car=world.cars[0], raceline=raceline, n_cars=1), seed=0)
+    p = track.to_cartesian(20.0, 0.0)
+    yaw = float(track.heading(20.0))
+    gripping = np.array([[p[0], p[1], yaw, 6.0, 0.0, 0.0]])
+    sliding = np.array([[p[0], p[1], yaw, 6.0, -3.0, 0.0]])  # rear slip atan(3/6): past the peak
+    assert agent.act(AgentObservation(states=gripping))[0] > 0.5  # accelerating to the profile
+    agent.reset(AgentContext(track=track, car=world.cars[0], raceline=raceline, n_cars=1), seed=0)
+    assert agent.act(AgentObservation(states=sliding))[0] <= -0.49  # the guard brakes
+    off = PurePursuitAgent(rear_slip_guard=0.0)
+    off.reset(AgentContext(track=track, car=world.cars[0], raceline=raceline, n_cars=1), seed=0)
+    assert off.act(AgentObservation(states=sliding))[0] > 0.5

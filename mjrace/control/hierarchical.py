@@ -11,15 +11,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mjrace.control.agent import Agent, AgentContext, AgentObservation
+from mjrace.control.grid_merge import GridMergeConfig, blocks_merge
 from mjrace.control.lqr import LQRAgent, LQRConfig
 from mjrace.control.offset_path import (
     OffsetPath,
     OffsetPathConfig,
+    heading_deviation,
     raceline_speeds,
     smoothstep_deviation,
 )
@@ -30,10 +32,13 @@ from mjrace.planner.high_level import HighLevelPlanner
 from mjrace.raceline import compute_raceline
 
 #: The low-level trackers a hierarchical agent can hand its targets to, by name. The plan keeps
-#: the car off its rival (the game's collision rule), so the LQR follows the plan's path and
-#: speed without braking for cars ahead by itself (its car following off).
+#: the car off its rival at its checkpoints (the game's collision rule); between them, and when
+#: the rival does not do what the game predicted, the LQR's car following
+#: (``LQRConfig.follow_time_headway_s``) brakes for a car ahead in its lane: without it,
+#: ``mcts-lqr`` drove into ``lqr`` off the grid (64 rear-end contacts in 100 races on 50
+#: generated tracks; 38 with it, and 39 of the 50 tracks passed instead of 34).
 TRACKERS: dict[str, Callable[[], Agent]] = {
-    "lqr": lambda: LQRAgent(LQRConfig(follow_time_headway_s=0.0)),
+    "lqr": lambda: LQRAgent(LQRConfig()),
     "pure-pursuit": PurePursuitAgent,
 }
 
@@ -55,6 +60,14 @@ class HierarchicalConfig:
             line, and the car follows the racing line itself.
         merge_slope: steepest lateral slope (metres sideways per metre along the track) of the
             path back onto the racing line, from the start grid or after a manoeuvre.
+        start_hold: from the grid, while a rival is alongside on the side of the racing line,
+            the car holds its lane (the tracker's lane mode) instead of following the plan
+            (:func:`~mjrace.control.grid_merge.blocks_merge`; the trackers' own rule), for at
+            most ``start_hold.max_hold_lengths`` car lengths; then the plan takes the car from
+            where it is. Off by default (``enabled=False``): released at 20 m/s where the
+            racing line crosses the track diagonally, the plan's first path bent the car into
+            a spin; with the hold, ``mcts-lqr`` vs ``lqr`` passed 24 of 50 generated tracks,
+            without it 29 (before the tracker's car following, which brought it to 39).
         lane_change_accel_fraction: a plan's path moves sideways (relative to the racing line)
             with at most this fraction of the car's grip ``(D_f + D_r) / m`` as lateral
             acceleration at the car's speed: a smoothstep of ``d`` metres over ``l`` metres
@@ -74,6 +87,7 @@ class HierarchicalConfig:
     rival_range_m: float = 25.0
     merge_slope: float = 0.25
     lane_change_accel_fraction: float = 0.25
+    start_hold: GridMergeConfig = field(default_factory=lambda: GridMergeConfig(enabled=False))
 
 
 class HierarchicalAgent:
@@ -119,6 +133,8 @@ class HierarchicalAgent:
         self._plan_id: tuple[int, bool] | None = None
         self._merged = False
         self._ramp_end: float | None = None
+        self._holding = self.config.start_hold.enabled  # still in the start's hold phase
+        self._hold: tuple[float, float] | None = None  # (e held, s where the hold began)
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -144,17 +160,19 @@ class HierarchicalAgent:
         gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
         near = bool(gaps) and min(gaps) < self.config.rival_range_m
         if not self._merged:
-            # From the grid: when the car is closer to the racing line than its turning radius
-            # (full lock from a standstill would overshoot the line), start the path where the
-            # car is and merge onto the line (the LQR's own rule, LQRConfig.merge_from_grid).
+            # From the grid: the path starts where the car is and merges onto the line (a
+            # full-lock approach from a standstill overshoots it; the LQR's own rule,
+            # LQRConfig.merge_from_grid); with a rival alongside, the plan's first path starts
+            # there too and moves to the planned lanes within the car's grip.
             self._merged = True
             s_i = float(self._s[i])
-            L = self.track.length
-            d0 = float(e[i]) - float(np.interp(s_i % L, self._grid, self._base, period=L))
-            # With a rival alongside, the plan's first path takes the car from where it is.
-            if abs(d0) < float(self.car.turning_radius) and not near:
-                self._dev[:] = d0
+            self._dev = self._leave_along_heading(s_i, float(e[i]), float(states[i, 2]))
         planner_target(self.planner, i, states, progress, e, observation.time)
+        if self._holding:
+            hold = self._start_hold(states, i, float(e[i]), near)
+            if hold is not None:
+                ob = dataclasses.replace(observation, target=np.array([hold, math.nan]), path=None)
+                return self.tracker.act(ob)
         plan = self.planner.plan_cache
         if plan is not None and (id(plan), near) != self._plan_id:
             self._plan_id = (id(plan), near)
@@ -167,6 +185,35 @@ class HierarchicalAgent:
         path = None if self._path is self._raceline_path else self._path
         ob = dataclasses.replace(observation, target=np.array([math.nan, v_cap]), path=path)
         return self.tracker.act(ob)
+
+    def _leave_along_heading(self, s_i: float, e_i: float, yaw: float) -> np.ndarray:
+        """The deviation profile of the straight line the car is on (where it is, along its
+        heading; on the grid: the lane it stands in), for the next path to start from."""
+        L = self.track.length
+        d0 = e_i - float(np.interp(s_i % L, self._grid, self._base, period=L))
+        angle = yaw - self._raceline_path.at(s_i)[1]
+        return heading_deviation(self._grid, L, s_i, d0, angle)
+
+    def _start_hold(self, states, i: int, e_i: float, near: bool) -> float | None:
+        """The lane to hold beside a rival at the start (``None``: the hold phase is over; the
+        plan then starts from the car's deviation where it is)."""
+        assert self._s is not None  # set by _frenet
+        cfg = self.config.start_hold
+        L = self.track.length
+        s_i = float(self._s[i])
+        d_now = e_i - float(np.interp(s_i % L, self._grid, self._base, period=L))
+        held = 0.0 if self._hold is None else (s_i - self._hold[1]) % L
+        if near and held < cfg.max_hold_lengths * float(self.car.length) and blocks_merge(
+                self.car, states, i, d_now, cfg):
+            if self._hold is None:
+                self._hold = (e_i, s_i)
+            return self._hold[0]
+        self._holding = False
+        if self._hold is not None:  # the plan takes the car from where it is now
+            self._dev = self._leave_along_heading(s_i, e_i, float(states[i, 2]))
+            self._plan_id = None
+            self._ramp_end = None
+        return None
 
     def _back_to_line(self, plan) -> OffsetPath:
         """No rival near: blend whatever deviation is left back to the racing line."""
@@ -183,7 +230,8 @@ class HierarchicalAgent:
             return self._raceline_path
         ramp = max(2.0 * L / g.K, abs(d0) / self.config.merge_slope)
         self._ramp_end = s_root + ramp
-        self._dev = smoothstep_deviation(self._grid, L, [s_root, s_root + ramp], [d0, 0.0])
+        self._dev = smoothstep_deviation(self._grid, L, [s_root, s_root + ramp], [d0, 0.0],
+                                         lead_in=self._path_cfg.lead_in_m)
         v_limit = np.where(np.abs(self._dev) < 1e-6, self._base_speed, np.nan)
         return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)
 
@@ -232,7 +280,7 @@ class HierarchicalAgent:
         if not moved and abs(knots_d[0]) < 1e-6:
             self._dev[:] = 0.0
             return self._raceline_path
-        self._dev = smoothstep_deviation(self._grid, L, knots_s, knots_d)
+        self._dev = smoothstep_deviation(self._grid, L, knots_s, knots_d, lead_in=self._path_cfg.lead_in_m)
         on_line = np.abs(self._dev) < 1e-6
         v_limit = np.where(on_line, self._base_speed, np.nan)
         return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)

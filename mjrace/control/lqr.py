@@ -30,6 +30,7 @@ import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action
+from mjrace.control.grid_merge import GridMerge, GridMergeConfig
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
 from mjrace.control.speed_control import (
@@ -65,11 +66,10 @@ class LQRConfig:
             travelled) is this length over the car's smallest turning radius
             ``(l_f + l_r) / tan(delta_max)``, at most 1: a car with a wide turning circle (a
             full-size car leaving the grid) merges over a longer distance than a small one.
-        merge_from_grid: at the first step, when the car's offset from the racing line is
-            smaller than its turning radius (a full-lock approach from a standstill would then
-            overshoot the line), the lane reference starts where the car is and ramps onto the
-            line; larger offsets relative to the turning circle are taken directly (a ramp there
-            only delays reaching the line before the first corner).
+        merge: the path from the start grid onto the racing line
+            (:class:`~mjrace.control.grid_merge.GridMerge`): from a standstill the LQR turns to
+            full lock towards a line metres away, reaches it at 70 degrees and overshoots into
+            the wall beyond it.
         speed: the longitudinal PI loop.
         fallback_speed: speed profile used without a racing line.
         recovery: the reverse manoeuvre that frees the car after a crash.
@@ -105,7 +105,7 @@ class LQRConfig:
     v_grid_step: float = 0.5
     lane_rate: float = 3.0
     lane_slope_length_m: float = 2.0
-    merge_from_grid: bool = True
+    merge: GridMergeConfig = field(default_factory=GridMergeConfig)
     speed: SpeedControllerConfig = field(default_factory=SpeedControllerConfig)
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
@@ -240,7 +240,7 @@ class LQRAgent:
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
         self._lane = None
-        self._merging = self.config.merge_from_grid
+        self._merge = GridMerge(self.config.merge)
 
     def _lane_ref(self, target, state) -> tuple[float | None, float | None]:
         """The lane offset to track (``None``: the racing line) and the speed request.
@@ -258,12 +258,6 @@ class LQRAgent:
         v_out = v_t if math.isfinite(v_t) and v_t > 0 else None
         vx = max(float(state[3]), 1.0)
         step = min(self.config.lane_rate, self._lane_slope * vx) * self.dt
-        if self._merging:
-            self._merging = False
-            if self.ref.raceline is not None:
-                s_c, e_c = self.ref.project_center(np.asarray(state[:2], dtype=float))
-                if abs(e_c - float(self.ref.raceline.offset_at(s_c))) < self._r_min:
-                    self._lane = e_c
         if math.isfinite(e_t):
             if self._lane is None:
                 self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]
@@ -286,15 +280,21 @@ class LQRAgent:
         st = observation.ego
         vx = float(st[3])
         scfg = self.config.speed
-        if observation.path is not None:  # a plan path: its own lateral reference
-            t = observation.target
-            lane, v_target = None, None if t is None or not math.isfinite(float(t[1])) else float(t[1])
+        path, target = observation.path, observation.target
+        if path is None:
+            path, hold = self._merge.step(self.ref, self.car, observation.states, observation.index, target)
+            if hold is not None:  # a rival alongside: hold the lane (lane mode) for now
+                target = np.array([hold, math.nan if target is None else float(target[1])])
+        else:
+            self._merge.cancel()
+        if path is not None:  # a plan path (or the grid merge): its own lateral reference
+            lane, v_target = None, None if target is None or not math.isfinite(float(target[1])) else float(target[1])
             self._lane = None
         else:
-            lane, v_target = self._lane_ref(observation.target, st)
+            lane, v_target = self._lane_ref(target, st)
         err = self.ref.errors(
             st, lane_offset=lane, v_target=v_target, preview_s=max(vx, 0.0) * scfg.preview_time,
-            preview_samples=scfg.preview_samples, path=observation.path,
+            preview_samples=scfg.preview_samples, path=path,
         )
         self.last_errors = err
         backing = self.recovery.action(observation.time, vx, err.e2)

@@ -39,6 +39,9 @@ class OffsetPathConfig:
             width.
         smoothing_m: standard deviation of the periodic Gaussian smoothing of ``e_ref`` before
             its derivatives are taken (piecewise-linear offset tables have curvature spikes).
+        lead_in_m: a path that starts off the racing line where the car is keeps that offset
+            for this distance behind the car (:func:`smoothstep_deviation`), a few smoothing
+            widths, so that the smoothing does not blend the reference at the car with the line.
     """
 
     step_m: float = 0.5
@@ -47,6 +50,7 @@ class OffsetPathConfig:
     brake_fraction: float = 0.45
     edge_margin_m: float = 0.2
     smoothing_m: float = 1.0
+    lead_in_m: float = 5.0
 
 
 class OffsetPath:
@@ -138,10 +142,78 @@ def raceline_speeds(track, raceline, s: np.ndarray, e: np.ndarray) -> np.ndarray
     return np.asarray(raceline.speed(s_rl), dtype=float)
 
 
+def merge_length(d0: float, slope: float, min_radius: float, speed: float = 0.0,
+                 lateral_accel: float = math.inf) -> float:
+    """Length (m) of a smoothstep merge that moves a path ``d0`` metres sideways with a lateral
+    slope of at most ``slope`` (metres sideways per metre; a smoothstep of ``d`` over ``l`` is
+    steepest at ``1.5 d / l``), a bend of at most ``1 / min_radius`` (it bends by up to
+    ``6 d / l^2``) and, for a car at ``speed`` (m/s), at most ``lateral_accel`` (m/s^2) of
+    sideways acceleration from the bend (``6 d v^2 / l^2``)."""
+    d = abs(float(d0))
+    if not (slope > 0 and min_radius > 0 and lateral_accel > 0):
+        raise ConfigError(
+            f"merge_length: slope, min_radius and lateral_accel must be > 0, got {slope}, {min_radius}, {lateral_accel}"
+        )
+    length = max(1.5 * d / slope, math.sqrt(6.0 * d * min_radius))
+    if math.isfinite(lateral_accel):
+        length = max(length, math.sqrt(6.0 * d * float(speed) ** 2 / lateral_accel))
+    return length
+
+
+def heading_deviation(s_grid: np.ndarray, length: float, s0: float, d0: float, angle: float,
+                      max_slope: float = 0.5) -> np.ndarray:
+    """Deviation from the racing line along the straight line through a car ``d0`` metres off
+    the line at centerline arc length ``s0``, pointing ``angle`` radians off the line's
+    direction: ``d0 + tan(angle) (s - s0)`` (slope clipped to ``max_slope``; ``s - s0`` taken
+    within half a lap). A car on the line and along it gets 0; one on the grid, pointing along
+    the centerline, the lane it stands in (to first order)."""
+    rel = (np.asarray(s_grid, dtype=float) - s0 + 0.5 * length) % length - 0.5 * length
+    a = (float(angle) + math.pi) % (2.0 * math.pi) - math.pi
+    slope = float(np.clip(math.tan(float(np.clip(a, -1.2, 1.2))), -max_slope, max_slope))
+    return float(d0) + slope * rel
+
+
+def line_heading(track, raceline, s: float) -> float:
+    """The racing line's direction (rad, world frame) where it crosses the centerline normal at
+    arc length ``s``."""
+    xy = track.to_cartesian(float(s), float(raceline.offset_at(float(s))))
+    s_rl, _ = raceline.path.to_frenet(xy)
+    return float(raceline.path.heading(float(s_rl)))
+
+
+def merge_path(track, car, raceline, s0: float, d0: float, length: float,
+               config: OffsetPathConfig | None = None, yaw: float | None = None) -> OffsetPath:
+    """A path from where a car is (``d0`` metres off the racing line at centerline arc length
+    ``s0``: the start grid, a held lane) onto the line, blended (smoothstep) over ``length``
+    metres, with its own speed profile on the blend and the line's beyond. It leaves the car
+    along its heading ``yaw`` (:func:`heading_deviation`; ``None``: along the centerline, the
+    way a car on the grid points)."""
+    cfg = config or OffsetPathConfig()
+    grid = track.sample(cfg.step_m)
+    L = float(track.length)
+    base = np.asarray(raceline.offset_at(grid), dtype=float)
+    heading = float(track.heading(s0)) if yaw is None else float(yaw)
+    first = heading_deviation(grid, L, float(s0), float(d0), heading - line_heading(track, raceline, s0))
+    dev = smoothstep_deviation(grid, L, [float(s0), float(s0) + float(length)], [0.0, 0.0],
+                               lead_in=cfg.lead_in_m, first=first)
+    v_limit = np.where(np.abs(dev) < 1e-6, raceline_speeds(track, raceline, grid, base), np.nan)
+    return OffsetPath(track, car, base + dev, cfg, v_limit=v_limit)
+
+
 def smoothstep_deviation(s_grid: np.ndarray, length: float, knots_s: list[float],
-                         knots_d: list[float]) -> np.ndarray:
+                         knots_d: list[float], lead_in: float = 0.0,
+                         first: np.ndarray | None = None) -> np.ndarray:
     """A C1 deviation profile through ``(knots_s, knots_d)`` (unwrapped, increasing arc lengths),
-    smoothstep between knots, zero outside them; evaluated on the periodic ``s_grid``."""
+    smoothstep between knots, zero outside them; evaluated on the periodic ``s_grid``.
+
+    ``lead_in`` metres behind the first knot keep its value: a path that starts where a car is
+    (off the line) must not step back to the line just behind the car, where
+    :class:`OffsetPath`'s smoothing would pull the reference at the car half-way to the line.
+    ``first``, a deviation profile on ``s_grid`` (the path the car follows now), replaces the
+    first knot's constant value over the lead-in and the first interval, which then blends from
+    that path into the second knot: the new path leaves the car along its current path (same
+    offset, same heading) instead of along the racing line's direction at its offset.
+    """
     d = np.zeros(len(s_grid))
     if len(knots_s) < 2:
         return d
@@ -149,10 +221,15 @@ def smoothstep_deviation(s_grid: np.ndarray, length: float, knots_s: list[float]
     rel = (s_grid - s0) % length  # distance ahead of the first knot
     ks = np.asarray(knots_s, dtype=float) - s0
     kd = np.asarray(knots_d, dtype=float)
+    base0 = np.full(len(s_grid), kd[0]) if first is None else np.asarray(first, dtype=float)
+    if lead_in > 0:
+        behind = rel >= length - lead_in
+        d[behind] = base0[behind]
     for a in range(len(ks) - 1):
         lo, hi = ks[a], ks[a + 1]
         m = (rel >= lo) & (rel < hi)
         t = (rel[m] - lo) / max(hi - lo, 1e-9)
         w = t * t * (3.0 - 2.0 * t)
-        d[m] = kd[a] * (1.0 - w) + kd[a + 1] * w
+        start = base0[m] if a == 0 else kd[a]
+        d[m] = start * (1.0 - w) + kd[a + 1] * w
     return d

@@ -18,9 +18,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjrace.control.agent import AgentContext, AgentObservation, clip_action
+from mjrace.control.grid_merge import GridMerge, GridMergeConfig
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
-from mjrace.control.speed_control import FrontSlipLimit, SpeedController, SpeedControllerConfig
+from mjrace.control.speed_control import (
+    FrontSlipLimit,
+    RearSlipGuard,
+    SpeedController,
+    SpeedControllerConfig,
+)
 from mjrace.errors import ConfigError
 
 
@@ -42,7 +48,16 @@ class PurePursuitConfig:
             pursuit knows nothing of tire slip: without it, the full-lock corrections at speed
             spun the car on ``test-0`` from the grid (first lap 38.7 s, 16 wall contacts; with
             it 14.6 s, 3 contacts; from the centerline 11.46 s, no contact, either way).
-        slip_limit_min_speed: below this speed (m/s) the slip limit does not apply.
+        slip_limit_min_speed: below this speed (m/s) the slip limit and the rear slip guard do
+            not apply.
+        rear_slip_guard: beyond this fraction of the rear tire's peak slip the throttle is
+            capped, down to ``-rear_slip_brake`` at the peak
+            (:class:`~mjrace.control.speed_control.RearSlipGuard`, as the LQR's; 0 disables
+            it). Pure pursuit steers for a point, not for a yaw rate: at full throttle out of a
+            bend the rear tire saturated and the car spun (vy 7 m/s at 11 m/s).
+        rear_slip_brake: the brake the guard asks for at the rear's peak slip.
+        merge: the path from the start grid onto the racing line
+            (:class:`~mjrace.control.grid_merge.GridMerge`, as the LQR's).
     """
 
     lookahead_gain: float = 0.12
@@ -56,6 +71,9 @@ class PurePursuitConfig:
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     slip_limit: float = 1.0
     slip_limit_min_speed: float = 5.0
+    rear_slip_guard: float = 0.85
+    rear_slip_brake: float = 0.5
+    merge: GridMergeConfig = field(default_factory=GridMergeConfig)
 
     def __post_init__(self) -> None:
         if self.slip_limit < 0:
@@ -95,7 +113,10 @@ class PurePursuitAgent:
         )
         self.speed = SpeedController(self.car, self.config.speed, self.dt)
         self.recovery = Recovery(self.config.recovery)
-        self._slip = FrontSlipLimit(self.car, self.config.slip_limit, self.config.slip_limit_min_speed)
+        c = self.config
+        self._slip = FrontSlipLimit(self.car, c.slip_limit, c.slip_limit_min_speed)
+        self._rear = RearSlipGuard(self.car, c.rear_slip_guard, c.rear_slip_brake, c.slip_limit_min_speed)
+        self._merge = GridMerge(c.merge)
 
     def act(self, observation: AgentObservation) -> np.ndarray:
         if self.ref is None:
@@ -104,17 +125,25 @@ class PurePursuitAgent:
         st = observation.ego
         x, y, yaw, vx = (float(v) for v in st[:4])
         target = observation.target
-        lane = None if target is None else float(target[0])
+        lane = None if target is None or not math.isfinite(float(target[0])) else float(target[0])
         v_target = None
         if target is not None and math.isfinite(float(target[1])) and float(target[1]) > 0:
             v_target = float(target[1])
         scfg = cfg.speed
+        path = observation.path  # a planner's path (its own speed profile)
+        if path is None:
+            path, hold = self._merge.step(self.ref, self.car, observation.states, observation.index, target)
+            if hold is not None:  # a rival alongside: hold the lane for now
+                lane = hold
+        else:
+            self._merge.cancel()
         err = self.ref.errors(
             st,
-            lane_offset=lane,
+            lane_offset=None if path is not None else lane,
             v_target=v_target,
             preview_s=max(vx, 0.0) * scfg.preview_time,
             preview_samples=scfg.preview_samples,
+            path=path,
         )
         self.last_errors = err
         backing = self.recovery.action(observation.time, vx, err.e2)
@@ -124,7 +153,9 @@ class PurePursuitAgent:
             max(cfg.lookahead_gain * max(vx, 0.0) + cfg.lookahead_offset, cfg.lookahead_min),
             cfg.lookahead_max,
         )
-        if lane is None:
+        if path is not None:
+            p = self.ref.track.to_cartesian(err.s + ld, path.at(err.s + ld)[0])
+        elif lane is None:
             p = self.ref.path.xy(err.s + ld)
         else:
             p = self.ref.track.to_cartesian(err.s + ld, lane)
@@ -135,5 +166,5 @@ class PurePursuitAgent:
         delta = math.atan2(2.0 * wheelbase * math.sin(alpha), dist)
         delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
-        throttle = self.speed.throttle(vx, v_ref)
+        throttle = self._rear.cap(self.speed.throttle(vx, v_ref), vx, float(st[4]), float(st[5]))
         return clip_action([throttle, delta / float(self.car.delta_max)])
