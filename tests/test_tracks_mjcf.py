@@ -170,7 +170,7 @@ def test_elevated_banked_track_uses_slabs_and_holds_a_ball():
     b.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1], contype=SUPPORT_CONTYPE,
                conaffinity=SUPPORT_CONAFFINITY, condim=1, mass=1.0)
     m = spec.compile()
-    assert m.geom("road_0").type == mujoco.mjtGeom.mjGEOM_BOX
+    assert m.geom("road_0").type == mujoco.mjtGeom.mjGEOM_MESH
     d = mujoco.MjData(m)
     for _ in range(int(0.5 / m.opt.timestep)):
         mujoco.mj_step(m, d)
@@ -178,6 +178,44 @@ def test_elevated_banked_track_uses_slabs_and_holds_a_ball():
     s1, e1 = tr.to_frenet(d.qpos[:2].copy(), s_hint=s0)
     z_road = float(tr.elevation(s1) + e1 * np.tan(tr.banking(s1)))
     assert abs(d.qpos[2] - 0.1 - z_road) < 0.05
+
+
+def _road_heights(m, d, track, e_frac, s):
+    """Heights of the collision road under the points at ``e_frac`` of the half width (rays
+    down that see only the ``road_*`` pieces)."""
+    from mjrace.tracks.mjcf_geometry import surface_points
+
+    alpha = m.geom_rgba[:, 3].copy()
+    for i in range(m.ngeom):
+        if not m.geom(i).name.startswith("road_"):
+            m.geom_rgba[i, 3] = 0.0  # mj_ray skips invisible geoms
+    gid = np.zeros(1, dtype=np.int32)
+    out = []
+    for si in s:
+        w = float(track.width_left(si) if e_frac > 0 else track.width_right(si))
+        p = surface_points(track, np.array(si), e_frac * w)
+        dist = mujoco.mj_ray(m, d, p + [0.0, 0.0, 2.0], np.array([0.0, 0.0, -1.0]), None, 1, -1, gid)
+        assert dist > 0, (si, e_frac)
+        out.append((p[2] + 2.0 - dist, p[2]))
+    m.geom_rgba[:, 3] = alpha
+    return np.array(out)
+
+
+def test_banked_road_has_no_steps_at_the_joints_of_its_pieces():
+    """Across the whole width, the collision surface of a banked, elevated track follows the
+    road (within a few cm) and rises by no more per 5 cm than its slope gives: no step at the
+    joints for a support to catch on (the tilted boxes of before had 2.5 cm at the edges)."""
+    tr = generate_track(31, "cw", "moderate", GeneratorConfig(elevation_amplitude_m=2.0,
+                                                               bank_max_rad=np.radians(6.0)))
+    m = build_track_spec(tr, TrackMjcfConfig(checkpoint_spacing_m=0)).compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    s = np.arange(0.0, tr.length, 0.05)
+    for e_frac in (-0.95, -0.5, 0.0, 0.5, 0.95):
+        h = _road_heights(m, d, tr, e_frac, s)
+        assert np.max(np.abs(h[:, 0] - h[:, 1])) < 0.04, e_frac
+        # the largest change per 5 cm is the road's own slope (12 % at most: 6 mm), no step
+        assert np.max(np.abs(np.diff(h[:, 0]))) < 0.008, e_frac
 
 
 @pytest.mark.parametrize("piece_m", [0.0, 7.0, 20.0])
@@ -209,3 +247,23 @@ def test_wall_ray_mesh_pieces_close_the_loop(track, piece_m):
             d = mujoco.mj_ray(model, data, [p[k, 0], p[k, 1], 0.1], [*(sign * nrm[k]), 0.0],
                               group, 1, -1, gid)
             assert abs(d - width) < 0.05, (s[k], sign, d, width)
+
+
+def test_lqr_laps_a_generated_3d_track_and_the_trace_shows_the_climb(tmp_path):
+    """``mjrace track generate --elevation 2 --banking 6``, then ``mjrace race --trace``:
+    ``lqr`` laps it without a wall contact and its trace spans the profile's height (with the
+    tilted boxes of before it went off the track on every one of six such tracks)."""
+    import csv
+    import json
+
+    from mjrace.cli import main
+
+    track_csv, trace_csv, out = tmp_path / "t3d.csv", tmp_path / "trace.csv", tmp_path / "race.json"
+    assert main(["track", "generate", "--seed", "202", "--elevation", "2", "--banking", "6",
+                 "--out", str(track_csv)]) == 0
+    assert main(["race", "--track", str(track_csv), "--agents", "lqr", "--laps", "1", "--no-progress",
+                 "--trace", str(trace_csv), "--json", str(out)]) == 0
+    car = json.loads(out.read_text())["cars"][0]
+    assert car["end_reason"] == "race_finished" and car["wall_collisions"] == 0
+    z = [float(r["z"]) for r in csv.DictReader(trace_csv.open())]
+    assert max(z) - min(z) > 3.0

@@ -4,8 +4,9 @@ Layout (see :mod:`mjrace.collision` for the bitmasks):
 
 * **Road.** A flat track gets one large plane ``"road"`` (contype/conaffinity
   ``GROUND_*``: it only holds up the cars' frictionless support spheres). A track with elevation
-  or banking gets convex slabs ``"road_{i}"`` (boxes tilted to the local slope and bank) instead,
-  because a mesh collides as its convex hull and a ring-shaped road mesh would be wrong.
+  or banking gets convex pieces ``"road_{i}"`` instead (each the hull of the road between two
+  cross-sections, sharing them with its neighbours: no steps), because a mesh collides as its
+  convex hull and a ring-shaped road mesh would be wrong.
 * **Walls.** Per side, a chain of collision boxes ``"wall_left_{i}"`` / ``"wall_right_{i}"``
   (group ``GROUP_WALL_COLLISION``, ``WALL_*`` masks: they only collide with chassis). Each box
   spans a chord of the boundary; the chords are chosen adaptively so that no chord departs from
@@ -129,31 +130,43 @@ def _add_walls(spec, track, side, cfg, geoms: TrackGeoms) -> np.ndarray:
     return s_b
 
 
-def _add_slabs(spec, track, cfg, geoms: TrackGeoms) -> None:
-    """Convex road slabs: one tilted box per ``slab_length_m`` of centerline."""
+#: The 12 triangles of a slab piece: top quad (0-3: right/left at the start, right/left at the
+#: end), bottom quad (4-7, the same below), and the four sides.
+_SLAB_FACES = np.array([
+    [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6],
+    [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7],
+    [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+])
+
+
+def _add_slabs(spec, track, cfg, geoms: TrackGeoms, sink: MeshSink) -> None:
+    """Convex road pieces, one per ``slab_length_m`` of centerline: the hull of the road surface
+    between two cross-sections (each a straight segment across the banked road, ``slab_margin_m``
+    beyond each boundary) and the same ``slab_thickness_m`` below. Neighbours share their
+    cross-section exactly, so the surface has no step or gap at the joints (tilted boxes that
+    overlapped did: up to 2.5 cm at the road's edge where the banking changes, which a car at
+    speed catches on)."""
     n = max(8, int(np.ceil(track.length / cfg.slab_length_m)))
     edges = np.linspace(0.0, track.length, n + 1)
+    margin = cfg.slab_margin_m
+    section = []
+    for sk in edges:
+        sk_arr = np.array(sk)
+        right = surface_points(track, sk_arr, -float(track.width_right(sk)) - margin)
+        left = surface_points(track, sk_arr, float(track.width_left(sk)) + margin)
+        section.append((right, left))
     for k in range(n):
-        sa, sb = edges[k], edges[k + 1]
-        sm = 0.5 * (sa + sb)
-        wl, wr = float(track.width_left(sm)), float(track.width_right(sm))
-        p_a, p_b = surface_points(track, np.array(sa), 0.0), surface_points(track, np.array(sb), 0.0)
-        tx = (p_b - p_a) / np.linalg.norm(p_b - p_a)
-        ly = surface_points(track, np.array(sm), 1.0) - surface_points(track, np.array(sm), -1.0)
-        ly -= tx * (ly @ tx)
-        ly /= np.linalg.norm(ly)
+        (r_a, l_a), (r_b, l_b) = section[k], section[k + 1]
+        top = np.array([r_a, l_a, r_b, l_b])
+        tx = 0.5 * ((r_b + l_b) - (r_a + l_a))
+        ly = 0.5 * ((l_a + l_b) - (r_a + r_b))
         up = np.cross(tx, ly)
-        kappa = float(np.max(np.abs(track.curvature(np.array([sa, sm, sb])))))
-        w_out = max(wl, wr) + cfg.slab_margin_m
-        half_len = 0.5 * (sb - sa) * (1.0 + kappa * w_out) + cfg.wall_overlap_m
-        e_mid = 0.5 * (wl - wr)
-        top = surface_points(track, np.array(sm), e_mid)
-        centre = top - 0.5 * cfg.slab_thickness_m * up
+        up /= np.linalg.norm(up)
+        v = np.concatenate([top, top - cfg.slab_thickness_m * up])
         name = f"road_{k}"
+        sink.add(spec, name, v, _SLAB_FACES)
         spec.worldbody.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=centre.tolist(),
-            quat=mat_quat(np.stack([tx, ly, up], axis=1)),
-            size=[half_len, 0.5 * (wl + wr) + cfg.slab_margin_m, 0.5 * cfg.slab_thickness_m],
+            name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
             contype=GROUND_CONTYPE, conaffinity=GROUND_CONAFFINITY, group=GROUP_ROAD,
             material="mjrace_road", condim=1,
         )
@@ -208,7 +221,7 @@ def add_track_to_spec(
                     material="mjrace_ground", condim=1)
         geoms.road.append("road")
     else:
-        _add_slabs(spec, track, cfg, geoms)
+        _add_slabs(spec, track, cfg, geoms, sink)
         drop = 2.0 * cfg.wall_height_m + float(np.max(np.abs(np.tan(track.banking(s_all))))) * \
             float(np.max(track.width_left(s_all) + track.width_right(s_all)))
         wb.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE,
