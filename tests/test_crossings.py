@@ -9,7 +9,7 @@ import pytest
 
 from mjrace.cli import main
 from mjrace.errors import TrackError
-from mjrace.tracks.crossings import CrossingConfig, find_crossings
+from mjrace.tracks.crossings import CrossingConfig, crossings_of, find_crossings
 from mjrace.tracks.io import read_tum
 from mjrace.tracks.registry import get_track
 
@@ -80,3 +80,40 @@ def test_racing_line_on_a_bridged_figure_eight_keeps_to_its_branches(tmp_path):
     assert clear.min >= 0.5 * width - 0.02
     assert np.max(np.abs(clear.e)) <= 4.0  # every sample projected onto its own branch
     assert 10.0 < line.lap_time < 60.0 and np.all(np.isfinite(line.vx))
+
+
+def test_projection_with_a_heading_picks_the_branch_the_car_points_along(tmp_path):
+    """At the crossing of a bridged figure eight the nearest centerline point can be on the
+    other branch; with the car's heading the projection keeps to its own (both branches pass
+    through the origin, at right angles)."""
+    tr = read_tum(_figure_eight(tmp_path / "f8.csv"))
+    c = crossings_of(tr)[0]
+    for s_own in (c.s_a, c.s_b):
+        for e in (-1.5, 0.0, 1.5):
+            p = tr.to_cartesian(s_own + 0.3, e)
+            s, e_got = tr.to_frenet(p, yaw=float(tr.heading(s_own + 0.3)))
+            assert abs(float(tr.progress_delta(s, s_own + 0.3))) < 1e-3 and abs(float(e_got) - e) < 1e-3
+    # away from crossings it is the plain nearest point
+    p = tr.to_cartesian(100.0, 1.0)
+    assert np.allclose(tr.to_frenet(p, yaw=float(tr.heading(100.0))), tr.to_frenet(p), atol=1e-9)
+
+
+def test_lqr_laps_the_bridged_figure_eight_over_and_under_the_bridge(tmp_path):
+    """``mjrace race --trace`` on a flat figure eight imported with a bridge: the full-size car
+    laps it without a wall contact, and the trace passes the crossing at two heights (it
+    started on the deck above the grid, and steered for the other branch, before the
+    projections took the car's heading)."""
+    import csv
+    import json
+
+    from mjrace.cli import main
+
+    path = _figure_eight(tmp_path / "f8.csv")
+    trace, out = tmp_path / "trace.csv", tmp_path / "race.json"
+    assert main(["race", "--track", str(path), "--car", "formula", "--agents", "lqr", "--laps", "1",
+                 "--no-progress", "--trace", str(trace), "--json", str(out)]) == 0
+    car = json.loads(out.read_text())["cars"][0]
+    assert car["end_reason"] == "race_finished" and car["wall_collisions"] == 0
+    rows = list(csv.DictReader(trace.open()))
+    at_crossing = [float(r["z"]) for r in rows if np.hypot(float(r["x"]), float(r["y"])) < 2.0]
+    assert max(at_crossing) - min(at_crossing) > 4.0

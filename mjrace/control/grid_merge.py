@@ -132,7 +132,7 @@ class GridMerge:
             self.cancel()
             return None, None
         L = float(ref.track.length)
-        s, e = ref.project_center(np.asarray(states[index][:2], dtype=float))
+        s, e = ref.project_center(np.asarray(states[index][:2], dtype=float), float(states[index][2]))
         if self.path is not None and (s - self._end) % L < 0.5 * L:
             self.cancel()  # past the end of the blend
             return None, None

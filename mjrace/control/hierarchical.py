@@ -140,7 +140,7 @@ class HierarchicalAgent:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
         n = len(states)
         if self._s is None:
-            s0, _ = self.track.to_frenet(states[:, :2])
+            s0, _ = self.track.to_frenet(states[:, :2], yaw=states[:, 2])
             self._s = np.asarray(s0, dtype=float).reshape(n)
             self._progress = np.array([self.track.progress_delta(v, 0.0) for v in self._s])
         assert self._progress is not None  # set together with self._s

@@ -260,13 +260,13 @@ class LQRAgent:
         step = min(self.config.lane_rate, self._lane_slope * vx) * self.dt
         if math.isfinite(e_t):
             if self._lane is None:
-                self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float))[1]
+                self._lane = self.ref.project_center(np.asarray(state[:2], dtype=float), float(state[2]))[1]
             self._lane += min(max(e_t - self._lane, -step), step)
             return self._lane, v_out
         if self._lane is None or self.ref.raceline is None:
             self._lane = None
             return None, v_out
-        s_c, _ = self.ref.project_center(np.asarray(state[:2], dtype=float))
+        s_c, _ = self.ref.project_center(np.asarray(state[:2], dtype=float), float(state[2]))
         e_line = float(self.ref.raceline.offset_at(s_c))
         if abs(e_line - self._lane) <= step:
             self._lane = None

@@ -138,7 +138,7 @@ class OffsetPath:
 
 def raceline_speeds(track, raceline, s: np.ndarray, e: np.ndarray) -> np.ndarray:
     """The racing line's profile speed at the centerline places ``(s, e)`` (points on it)."""
-    s_rl, _ = raceline.path.to_frenet(track.to_cartesian(s, e))
+    s_rl, _ = raceline.path.to_frenet(track.to_cartesian(s, e), yaw=track.heading(s))
     return np.asarray(raceline.speed(s_rl), dtype=float)
 
 
@@ -177,7 +177,7 @@ def line_heading(track, raceline, s: float) -> float:
     """The racing line's direction (rad, world frame) where it crosses the centerline normal at
     arc length ``s``."""
     xy = track.to_cartesian(float(s), float(raceline.offset_at(float(s))))
-    s_rl, _ = raceline.path.to_frenet(xy)
+    s_rl, _ = raceline.path.to_frenet(xy, yaw=track.heading(float(s)))
     return float(raceline.path.heading(float(s_rl)))
 
 

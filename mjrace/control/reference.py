@@ -242,7 +242,7 @@ class ReferencePath:
         return float(np.min((1.0 - w1) * v0 + w1 * v1))
 
     def _path_errors(self, path, xy, yaw, vx, vy, om, v_target, preview_s, preview_samples):
-        s, e = self.project_center(xy)
+        s, e = self.project_center(xy, yaw)
         e_ref, psi_ref, kappa = path.at(s)
         psi_c = float(self.track.heading_curvature_at(s)[0])
         e2 = wrap_angle(yaw - psi_ref)
@@ -256,24 +256,27 @@ class ReferencePath:
             v_ref = min(v_ref, float(v_target))
         return ReferenceErrors(s, e1, e2, e1_dot, e2_dot, kappa, v_ref)
 
-    def _project(self, curve, xy: np.ndarray, hint: tuple[float, int] | None) -> tuple[float, float]:
+    def _project(self, curve, xy: np.ndarray, hint: tuple[float, int] | None,
+                 yaw: float | None) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on ``curve``: a global search without a fresh hint (set in this
-        control step or the previous one), else scalar Newton steps from it
+        control step or the previous one; on the branch running along ``yaw`` where the curve
+        crosses or nears itself), else scalar Newton steps from it
         (:meth:`~mjrace.tracks.Track.project_near`, which falls back to the search)."""
         if hint is None or hint[1] < self._step - 1:
-            s, e = curve.to_frenet(xy)
+            s, e = curve.to_frenet(xy, yaw=None if yaw is None else np.array(yaw))
             return float(s), float(e)
         return curve.project_near(float(xy[0]), float(xy[1]), hint[0])
 
-    def project_path(self, xy: np.ndarray) -> tuple[float, float]:
+    def project_path(self, xy: np.ndarray, yaw: float | None = None) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the followed path, keeping a hint for the next call."""
-        s, e = self._project(self.path, xy, self._hint_path)
+        s, e = self._project(self.path, xy, self._hint_path, yaw)
         self._hint_path = (s, self._step)
         return s, e
 
-    def project_center(self, xy: np.ndarray) -> tuple[float, float]:
-        """``(s, e)`` of ``xy`` on the centerline, keeping a hint for the next call."""
-        s, e = self._project(self.track, xy, self._hint_center)
+    def project_center(self, xy: np.ndarray, yaw: float | None = None) -> tuple[float, float]:
+        """``(s, e)`` of ``xy`` on the centerline, keeping a hint for the next call (``yaw``:
+        the car's heading, for a search without one)."""
+        s, e = self._project(self.track, xy, self._hint_center, yaw)
         self._hint_center = (s, self._step)
         return s, e
 
@@ -305,11 +308,11 @@ class ReferencePath:
         if path is not None:
             return self._path_errors(path, xy, yaw, vx, vy, om, v_target, preview_s, preview_samples)
         if lane_offset is None:
-            s, e = self.project_path(xy)
+            s, e = self.project_path(xy, yaw)
             ref = self.path
             e1 = e
         else:
-            s, e = self.project_center(xy)
+            s, e = self.project_center(xy, yaw)
             ref = self.track
             e1 = e - float(lane_offset)
         psi_ref, kappa_c = ref.heading_curvature_at(s)
@@ -337,7 +340,7 @@ class ReferencePath:
         else:
             # A lane without a speed: use the racing-line profile at the matching place.
             if self.raceline is not None:
-                s_line, _ = self.project_path(xy)
+                s_line, _ = self.project_path(xy, yaw)
                 v_ref = self.min_speed_ahead(s_line, preview_s, preview_samples)
             else:
                 v_ref = self.min_speed_ahead(s, preview_s, preview_samples)

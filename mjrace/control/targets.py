@@ -130,7 +130,7 @@ class RacelineTargets:
         cs = race.checkpoint_s
         self.offsets = np.asarray([raceline.offset_at(s) for s in cs], dtype=float).reshape(-1)
         xy = track.to_cartesian(cs, self.offsets)
-        s_rl, _ = raceline.path.to_frenet(xy)
+        s_rl, _ = raceline.path.to_frenet(xy, yaw=track.heading(cs))
         self.speeds = np.asarray(raceline.speed(s_rl), dtype=float).reshape(-1)
         self._table = np.stack([self.offsets, self.speeds], axis=1)
 

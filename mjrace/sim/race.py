@@ -271,7 +271,8 @@ class Race:
             self.lane_rule = self._make_lane_rule()  # the config was replaced since
         self.lane_rule.reset()
         if states is not None:
-            s, e = self.track.to_frenet(np.asarray(states)[:, :2])
+            st = np.asarray(states)
+            s, e = self.track.to_frenet(st[:, :2], yaw=st[:, 2])  # the branch each car points along
             for i, rec in enumerate(self.records):
                 d = float(self.track.progress_delta(s[i], 0.0))
                 rec.s, rec.e = float(s[i]), float(e[i])

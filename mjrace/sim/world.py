@@ -313,11 +313,14 @@ class World:
             poses[i, 2] = float(tr.heading(0.0))
         return poses
 
-    def _ground_z(self, x: float, y: float) -> float:
+    def _ground_z(self, x: float, y: float, yaw: float) -> float:
+        """Height of the road under ``(x, y)`` for a car heading ``yaw``: where the track
+        crosses itself, on the branch the car points along (a car on the grid at a crossing
+        stands on the lower road, not on the deck above it)."""
         tr = self.track
         if tr is None or tr.is_flat:
             return 0.0
-        s, e = tr.to_frenet(np.array([[x, y]]))
+        s, e = tr.to_frenet(np.array([[x, y]]), yaw=np.array([yaw]))
         s, e = float(np.ravel(s)[0]), float(np.ravel(e)[0])
         return float(tr.elevation(s)) + e * math.tan(float(tr.banking(s)))
 
@@ -341,7 +344,7 @@ class World:
             x, y, yaw = P[i, :3]
             vx = P[i, 3] if P.shape[1] == 4 else 0.0
             a, b = self._qadr[i], self._dadr[i]
-            d.qpos[a : a + 3] = (x, y, self._ground_z(x, y) + self._cg[i])
+            d.qpos[a : a + 3] = (x, y, self._ground_z(x, y, yaw) + self._cg[i])
             d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
             d.qvel[b : b + 3] = (vx * math.cos(yaw), vx * math.sin(yaw), 0.0)
         self.last_actions[:] = 0.0  # mj_resetData zeroed ctrl, the cars' inputs

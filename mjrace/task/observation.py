@@ -76,7 +76,8 @@ class Observer:
         self._clip_lidar = observation.clip < 1.0
 
     def reset(self, states: np.ndarray) -> np.ndarray:
-        self.ref_s = np.asarray(self.reference.to_frenet(states[:, :2])[0], dtype=float).reshape(-1)
+        self.ref_s = np.asarray(self.reference.to_frenet(states[:, :2], yaw=states[:, 2])[0],
+                                dtype=float).reshape(-1)
         self.targets.reset()
         self._time = -1.0
         return self.update(states)

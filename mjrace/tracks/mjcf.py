@@ -48,7 +48,6 @@ from mjrace.mjutil import compile_spec  # a World's callback must be off to comp
 from mjrace.tracks.mjcf_config import RGBA, TrackGeoms, TrackMjcfConfig
 from mjrace.tracks.mjcf_geometry import (
     MeshSink,
-    mat_quat,
     mesh_pieces,
     ribbon_mesh,
     surface_points,

@@ -30,12 +30,6 @@ def yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(0.5 * yaw)), 0.0, 0.0, float(np.sin(0.5 * yaw))]
 
 
-def mat_quat(r: np.ndarray) -> list[float]:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).reshape(9))
-    return q.tolist()
-
-
 def width_scale(track: Track, cfg: TrackMjcfConfig) -> float:
     s = track.sample(1.0)
     mean_w = float(np.mean(track.width_left(s) + track.width_right(s)))

@@ -304,7 +304,8 @@ class Track:
         return self.xy(s) + e[..., None] * self.normal(s)
 
     def to_frenet(
-        self, xy: np.ndarray | Sequence[float], s_hint: np.ndarray | float | None = None
+        self, xy: np.ndarray | Sequence[float], s_hint: np.ndarray | float | None = None,
+        yaw: np.ndarray | float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """World ``(x, y)`` to Frenet ``(s, e)`` by projection onto the centerline.
 
@@ -313,7 +314,10 @@ class Track:
         gives sub-millimetre accuracy. ``s_hint`` (same leading shape) restricts the search to
         ``sampling.hint_window_m`` either side of the hint, which is faster and disambiguates
         points near places
-        where two parts of the track come close.
+        where two parts of the track come close. Without a hint, ``yaw`` (a heading per point,
+        radians) picks, among the parts of the track that pass within half the track's mean
+        width of the nearest one, the one running most nearly along it: at a crossing (a
+        bridge) or a hairpin the nearest centerline point can be on the other branch.
 
         Returns:
             ``(s, e)`` with ``s`` in ``[0, length)`` and ``e`` positive to the left.
@@ -321,7 +325,9 @@ class Track:
         p = np.asarray(xy, dtype=float)
         lead = p.shape[:-1]
         p2 = p.reshape(-1, 2)
-        if s_hint is None:
+        if s_hint is None and yaw is not None:
+            s = self._nearest_along(p2, np.broadcast_to(np.asarray(yaw, dtype=float), lead).reshape(-1))
+        elif s_hint is None:
             _, idx = self._kdtree.query(p2)
             s = self._s_lookup[idx]
         else:
@@ -394,6 +400,20 @@ class Track:
         uy = 6.0 * ay * t + 2.0 * by
         n2 = tx * tx + ty * ty
         return math.atan2(ty, tx), (tx * uy - ty * ux) / (n2 * math.sqrt(n2))
+
+    def _nearest_along(self, p2: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """Lookup ``s`` of the nearest centerline point running along ``yaw`` (see to_frenet)."""
+        wl, wr = self.widths_at_points
+        tol = 0.25 * float(np.mean(wl + wr))
+        dist, _ = self._kdtree.query(p2)
+        out = np.empty(len(p2))
+        for i, (p, d0) in enumerate(zip(p2, dist)):
+            idx = np.asarray(self._kdtree.query_ball_point(p, float(d0) + tol), dtype=int)
+            s_c = self._s_lookup[idx]
+            mis = np.abs(np.angle(np.exp(1j * (yaw[i] - self.heading(s_c)))))
+            out[i] = s_c[int(np.argmin(mis))]
+        # the nearest point of that branch (the heading picked the branch, not the point)
+        return self._nearest_near_hint(p2, out)
 
     def _nearest_near_hint(self, p2: np.ndarray, hint: np.ndarray) -> np.ndarray:
         n = len(self._s_lookup)
