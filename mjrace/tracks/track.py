@@ -207,6 +207,7 @@ class Track:
         self._s_lookup = np.linspace(0.0, length, nl, endpoint=False)
         self._xy_lookup = self._xy(self._s_lookup)
         self._kdtree = cKDTree(self._xy_lookup)
+        self._along: tuple[float, np.ndarray] | None = None  # (tolerance, lookup headings), lazily
         area = 0.5 * np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1])
         self.direction = "ccw" if area > 0 else "cw"
 
@@ -403,17 +404,21 @@ class Track:
 
     def _nearest_along(self, p2: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """Lookup ``s`` of the nearest centerline point running along ``yaw`` (see to_frenet)."""
-        wl, wr = self.widths_at_points
-        tol = 0.25 * float(np.mean(wl + wr))
+        if getattr(self, "_along", None) is None:  # on first use (and for tracks pickled before it)
+            wl, wr = self.widths_at_points
+            self._along = (0.25 * float(np.mean(wl + wr)), self.heading(self._s_lookup))
+        tol, heading = self._along
         dist, _ = self._kdtree.query(p2)
-        out = np.empty(len(p2))
-        for i, (p, d0) in enumerate(zip(p2, dist)):
-            idx = np.asarray(self._kdtree.query_ball_point(p, float(d0) + tol), dtype=int)
-            s_c = self._s_lookup[idx]
-            mis = np.abs(np.angle(np.exp(1j * (yaw[i] - self.heading(s_c)))))
-            out[i] = s_c[int(np.argmin(mis))]
+        found = self._kdtree.query_ball_point(p2, dist + tol, return_sorted=True)
+        counts = np.fromiter((len(f) for f in found), dtype=int, count=len(p2))
+        idx = np.concatenate([np.asarray(f, dtype=int) for f in found])
+        point = np.repeat(np.arange(len(p2)), counts)
+        mis = np.abs(np.angle(np.exp(1j * (yaw[point] - heading[idx]))))
+        # per point, the best-aligned candidate (the first of equals, in the search's order)
+        order = np.lexsort((np.arange(len(idx)), mis, point))
+        best = order[np.searchsorted(point[order], np.arange(len(p2)))]
         # the nearest point of that branch (the heading picked the branch, not the point)
-        return self._nearest_near_hint(p2, out)
+        return self._nearest_near_hint(p2, self._s_lookup[idx[best]])
 
     def _nearest_near_hint(self, p2: np.ndarray, hint: np.ndarray) -> np.ndarray:
         n = len(self._s_lookup)
