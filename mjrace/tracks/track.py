@@ -404,10 +404,11 @@ class Track:
 
     def _nearest_along(self, p2: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """Lookup ``s`` of the nearest centerline point running along ``yaw`` (see to_frenet)."""
-        if getattr(self, "_along", None) is None:  # on first use (and for tracks pickled before it)
+        along = getattr(self, "_along", None)
+        if along is None:  # on first use (and for tracks pickled before it)
             wl, wr = self.widths_at_points
-            self._along = (0.25 * float(np.mean(wl + wr)), self.heading(self._s_lookup))
-        tol, heading = self._along
+            along = self._along = (0.25 * float(np.mean(wl + wr)), self.heading(self._s_lookup))
+        tol, heading = along
         dist, _ = self._kdtree.query(p2)
         found = self._kdtree.query_ball_point(p2, dist + tol, return_sorted=True)
         counts = np.fromiter((len(f) for f in found), dtype=int, count=len(p2))
