@@ -11,12 +11,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from mjrace.control.agent import Agent, AgentContext, AgentObservation
-from mjrace.control.grid_merge import GridMergeConfig, blocks_merge
 from mjrace.control.lqr import LQRAgent, LQRConfig
 from mjrace.control.offset_path import (
     OffsetPath,
@@ -60,14 +59,6 @@ class HierarchicalConfig:
             line, and the car follows the racing line itself.
         merge_slope: steepest lateral slope (metres sideways per metre along the track) of the
             path back onto the racing line, from the start grid or after a manoeuvre.
-        start_hold: from the grid, while a rival is alongside on the side of the racing line,
-            the car holds its lane (the tracker's lane mode) instead of following the plan
-            (:func:`~mjrace.control.grid_merge.blocks_merge`; the trackers' own rule), for at
-            most ``start_hold.max_hold_lengths`` car lengths; then the plan takes the car from
-            where it is. Off by default (``enabled=False``): released at 20 m/s where the
-            racing line crosses the track diagonally, the plan's first path bent the car into
-            a spin; with the hold, ``mcts-lqr`` vs ``lqr`` passed 24 of 50 generated tracks,
-            without it 29 (before the tracker's car following, which brought it to 39).
         lane_change_accel_fraction: a plan's path moves sideways (relative to the racing line)
             with at most this fraction of the car's grip ``(D_f + D_r) / m`` as lateral
             acceleration at the car's speed: a smoothstep of ``d`` metres over ``l`` metres
@@ -87,7 +78,6 @@ class HierarchicalConfig:
     rival_range_m: float = 25.0
     merge_slope: float = 0.25
     lane_change_accel_fraction: float = 0.25
-    start_hold: GridMergeConfig = field(default_factory=lambda: GridMergeConfig(enabled=False))
 
 
 class HierarchicalAgent:
@@ -133,8 +123,6 @@ class HierarchicalAgent:
         self._plan_id: tuple[int, bool] | None = None
         self._merged = False
         self._ramp_end: float | None = None
-        self._holding = self.config.start_hold.enabled  # still in the start's hold phase
-        self._hold: tuple[float, float] | None = None  # (e held, s where the hold began)
 
     def _frenet(self, states: np.ndarray, progress: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Centerline e of every car and their unwrapped progress (own estimate if not given)."""
@@ -160,19 +148,14 @@ class HierarchicalAgent:
         gaps = [abs(float(progress[j]) - float(progress[i])) for j in range(len(states)) if j != i]
         near = bool(gaps) and min(gaps) < self.config.rival_range_m
         if not self._merged:
-            # From the grid: the path starts where the car is and merges onto the line (a
-            # full-lock approach from a standstill overshoots it; the LQR's own rule,
-            # LQRConfig.merge_from_grid); with a rival alongside, the plan's first path starts
-            # there too and moves to the planned lanes within the car's grip.
+            # From the grid: the path starts where the car is, along its heading, and merges onto
+            # the line (a full-lock approach from a standstill overshoots it; the trackers' own
+            # rule, LQRConfig.merge); with a rival alongside, the plan's first path starts there
+            # too and moves to the planned lanes within the car's grip.
             self._merged = True
             s_i = float(self._s[i])
             self._dev = self._leave_along_heading(s_i, float(e[i]), float(states[i, 2]))
         planner_target(self.planner, i, states, progress, e, observation.time)
-        if self._holding:
-            hold = self._start_hold(states, i, float(e[i]), near)
-            if hold is not None:
-                ob = dataclasses.replace(observation, target=np.array([hold, math.nan]), path=None)
-                return self.tracker.act(ob)
         plan = self.planner.plan_cache
         if plan is not None and (id(plan), near) != self._plan_id:
             self._plan_id = (id(plan), near)
@@ -193,27 +176,6 @@ class HierarchicalAgent:
         d0 = e_i - float(np.interp(s_i % L, self._grid, self._base, period=L))
         angle = yaw - self._raceline_path.at(s_i)[1]
         return heading_deviation(self._grid, L, s_i, d0, angle)
-
-    def _start_hold(self, states, i: int, e_i: float, near: bool) -> float | None:
-        """The lane to hold beside a rival at the start (``None``: the hold phase is over; the
-        plan then starts from the car's deviation where it is)."""
-        assert self._s is not None  # set by _frenet
-        cfg = self.config.start_hold
-        L = self.track.length
-        s_i = float(self._s[i])
-        d_now = e_i - float(np.interp(s_i % L, self._grid, self._base, period=L))
-        held = 0.0 if self._hold is None else (s_i - self._hold[1]) % L
-        if near and held < cfg.max_hold_lengths * float(self.car.length) and blocks_merge(
-                self.car, states, i, d_now, cfg):
-            if self._hold is None:
-                self._hold = (e_i, s_i)
-            return self._hold[0]
-        self._holding = False
-        if self._hold is not None:  # the plan takes the car from where it is now
-            self._dev = self._leave_along_heading(s_i, e_i, float(states[i, 2]))
-            self._plan_id = None
-            self._ramp_end = None
-        return None
 
     def _back_to_line(self, plan) -> OffsetPath:
         """No rival near: blend whatever deviation is left back to the racing line."""
