@@ -153,6 +153,15 @@ class GridMerge:
             self._start(ref, car, float(s), d_now, float(states[index][3]), float(states[index][2]))
         return self.path, None
 
+    def follow(self, ref, car, observation) -> tuple[OffsetPath | None, float | None]:
+        """``(path, hold)`` for a tracker's control step: a planner's path in ``observation``
+        (an :class:`~mjrace.control.agent.AgentObservation`) ends the merge and is followed;
+        otherwise :meth:`step`."""
+        if observation.path is not None:
+            self.cancel()
+            return observation.path, None
+        return self.step(ref, car, observation.states, observation.index, observation.target)
+
     def cancel(self) -> None:
         """The merge is over (a planner's lane or path takes over, or the car is on the line)."""
         self._pending = False

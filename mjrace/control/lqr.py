@@ -280,13 +280,10 @@ class LQRAgent:
         st = observation.ego
         vx = float(st[3])
         scfg = self.config.speed
-        path, target = observation.path, observation.target
-        if path is None:
-            path, hold = self._merge.step(self.ref, self.car, observation.states, observation.index, target)
-            if hold is not None:  # a rival alongside: hold the lane (lane mode) for now
-                target = np.array([hold, math.nan if target is None else float(target[1])])
-        else:
-            self._merge.cancel()
+        target = observation.target
+        path, hold = self._merge.follow(self.ref, self.car, observation)
+        if hold is not None:  # a rival alongside: hold the lane (lane mode) for now
+            target = np.array([hold, math.nan if target is None else float(target[1])])
         if path is not None:  # a plan path (or the grid merge): its own lateral reference
             lane, v_target = None, None if target is None or not math.isfinite(float(target[1])) else float(target[1])
             self._lane = None

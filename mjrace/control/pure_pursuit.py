@@ -130,13 +130,9 @@ class PurePursuitAgent:
         if target is not None and math.isfinite(float(target[1])) and float(target[1]) > 0:
             v_target = float(target[1])
         scfg = cfg.speed
-        path = observation.path  # a planner's path (its own speed profile)
-        if path is None:
-            path, hold = self._merge.step(self.ref, self.car, observation.states, observation.index, target)
-            if hold is not None:  # a rival alongside: hold the lane for now
-                lane = hold
-        else:
-            self._merge.cancel()
+        path, hold = self._merge.follow(self.ref, self.car, observation)  # a plan's path, or the merge's
+        if hold is not None:  # a rival alongside: hold the lane for now
+            lane = hold
         err = self.ref.errors(
             st,
             lane_offset=None if path is not None else lane,
