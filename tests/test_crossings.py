@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -103,11 +104,6 @@ def test_lqr_laps_the_bridged_figure_eight_over_and_under_the_bridge(tmp_path):
     laps it without a wall contact, and the trace passes the crossing at two heights (it
     started on the deck above the grid, and steered for the other branch, before the
     projections took the car's heading)."""
-    import csv
-    import json
-
-    from mjrace.cli import main
-
     path = _figure_eight(tmp_path / "f8.csv")
     trace, out = tmp_path / "trace.csv", tmp_path / "race.json"
     assert main(["race", "--track", str(path), "--car", "formula", "--agents", "lqr", "--laps", "1",
