@@ -113,6 +113,30 @@ def test_shipped_variants_differ_from_ours_only_where_the_paper_says() -> None:
     assert dataclasses.replace(decay.ppo, learning_rate_final_frac=1.0) == base.ppo
 
 
+def test_target_kl_variant_and_early_stop(tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+
+    from mjrace.train.trainer import train
+
+    base, bounded = load_method_config("ours"), load_method_config("ours-target-kl")
+    assert base.ppo.target_kl == 0.0 and bounded.ppo.target_kl == 0.02
+    assert bounded.env_config() == base.env_config() and bounded.curriculum == base.curriculum
+    assert dataclasses.replace(bounded.ppo, target_kl=0.0) == base.ppo
+    with pytest.raises(ConfigError, match="target_kl"):
+        load_method_config("ours", {"ppo.target_kl": -0.1})
+    # 2 rollouts of 2 minibatches, 2 epochs each: 4 epochs in all; with a bound no update can
+    # meet, each rollout's update stops in its first epoch (SB3 counts the stopped one)
+    epochs = {}
+    for kl in (0.0, 1e-9):
+        out = tmp_path / f"kl{kl}"
+        train("ours", steps=256, out=out, overrides={**TINY, "ppo.target_kl": kl}, progress=False)
+        latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+        model = PPO.load(out / "checkpoints" / latest["model"], device="cpu")
+        epochs[kl] = model._n_updates
+        assert model.target_kl == (kl or None)
+    assert epochs == {0.0: 4, 1e-9: 2}
+
+
 def test_schedule_values() -> None:
     s = Schedule(True, 500_000, 1_500_000)
     assert s(0) == 0.0 and s(500_000) == 0.0

@@ -11,8 +11,6 @@ import pytest
 
 from mjrace import World
 from mjrace.errors import ConfigError
-from mjrace.mjutil import compile_spec
-from mjrace.sim.world import WorldOptions
 from mjrace.vehicle import callback as cb
 from mjrace.vehicle import load_car
 from mjrace.vehicle.car_mjcf import LidarLayout
@@ -187,17 +185,39 @@ def test_closed_world_gets_no_forces_and_no_stale_dispatch() -> None:
     live.close()
 
 
+_COMPILE_WHILE_PYTHON_DISPATCHER = """
+import mujoco
+from mjrace import World
+from mjrace.mjutil import compile_spec
+from mjrace.sim.world import WorldOptions
+from mjrace.vehicle import callback as cb
+
+with World(None, ["h2h"], options=WorldOptions(tire_backend="python")):
+    assert mujoco.get_mjcb_control() is cb.dispatcher() is cb._dispatch
+    spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+    try:
+        spec.compile()
+    except Exception:
+        print("plain compile refused")
+    model = compile_spec(spec)
+    assert model.ngeom == 1 and mujoco.get_mjcb_control() is cb.dispatcher() is not None
+    other = mujoco.MjData(model)
+    mujoco.mj_step(model, other)  # unregistered data: the dispatcher leaves it alone
+print("compiled", model.ngeom, mujoco.get_mjcb_control() is None)
+"""
+
+
 def test_callback_cleared_around_compiles() -> None:
-    # the Python dispatcher: MuJoCo cannot compile while it is set (the native one it can)
-    with World(None, ["h2h"], options=WorldOptions(tire_backend="python")):
-        assert mujoco.get_mjcb_control() is cb.dispatcher() is cb._dispatch
-        spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
-        with pytest.raises(Exception):  # noqa: B017 - MuJoCo's own failure mode, documented
-            spec.compile()
-        model = compile_spec(spec)
-        assert model.ngeom == 1 and mujoco.get_mjcb_control() is cb.dispatcher() is not None
-        other = mujoco.MjData(model)
-        mujoco.mj_step(model, other)  # unregistered data: the dispatcher leaves it alone
+    # The Python dispatcher: MuJoCo cannot compile while it is set (the native one it can).
+    # The callback is process-global and a native world kept alive by another test's fixture
+    # in this worker would make the native dispatcher the installed one, so a fresh process.
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _COMPILE_WHILE_PYTHON_DISPATCHER],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines() == ["plain compile refused", "compiled 1 True"]
 
 
 def test_tire_scale_changes_without_recompile(world) -> None:

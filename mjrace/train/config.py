@@ -63,6 +63,11 @@ class PPOConfig:
             ``learning_rate``, reached linearly over the run's total steps (1.0, the default: a
             constant step size; :class:`LinearLearningRate`). A decaying step size is one
             candidate cure for the late-training decline (docs/training.md).
+        target_kl: stop a rollout's update epochs early once the approximate KL divergence
+            between the old and the new policy passes 1.5 x this (SB3's ``target_kl``); 0, the
+            default, never stops early. The shipped runs' updates move the policy by an
+            approx_kl of 0.015 at the start and 0.1 after 1M steps as its std shrinks; a bound
+            on the step is a candidate cure for the late-training decline (docs/training.md).
     """
 
     learning_rate: float
@@ -77,6 +82,7 @@ class PPOConfig:
     max_grad_norm: float
     log_std_init: float
     learning_rate_final_frac: float = 1.0
+    target_kl: float = 0.0
 
     def schedule(self) -> LinearLearningRate | float:
         """What SB3's ``learning_rate`` gets: a float, or the linear schedule."""
@@ -333,6 +339,8 @@ def _check(cfg: MethodConfig, source: str) -> None:
             raise bad(f"ppo.{k}", f"must be >= 1, got {getattr(p, k)}")
     if not 0.0 <= p.learning_rate_final_frac <= 1.0:
         raise bad("ppo.learning_rate_final_frac", f"must be in [0, 1], got {p.learning_rate_final_frac}")
+    if not p.target_kl >= 0.0:
+        raise bad("ppo.target_kl", f"must be >= 0 (0: no early stop), got {p.target_kl}")
     if cfg.network.activation not in ("tanh", "relu"):
         raise bad("network.activation", f"must be 'tanh' or 'relu', got {cfg.network.activation!r}")
     if cfg.network.layers < 1 or cfg.network.units < 1:

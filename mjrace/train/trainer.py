@@ -209,7 +209,7 @@ def train(
                 TanhMeanPolicy, vn, learning_rate=p.schedule(), n_steps=p.n_steps,
                 batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
                 clip_range=p.clip_range, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
-                max_grad_norm=p.max_grad_norm, policy_kwargs=policy_kwargs(cfg.network, p.log_std_init),
+                target_kl=p.target_kl or None, max_grad_norm=p.max_grad_norm, policy_kwargs=policy_kwargs(cfg.network, p.log_std_init),
                 seed=t.seed, device=device, verbose=0,
             )
         model.set_logger(configure(str(out / "tb"), ["tensorboard"]))

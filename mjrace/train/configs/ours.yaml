@@ -33,6 +33,7 @@ ppo: &ppo
   max_grad_norm: 0.5
   log_std_init: -0.7
   learning_rate_final_frac: 1.0   # the step size at the end over the start: 1 = constant; < 1 = linear decay
+  target_kl: 0.0   # stop an update's epochs once approx_kl > 1.5 x this; 0 = never (SB3's default)
 network: {layers: 8, units: 128, activation: tanh}
 training:
   total_steps: 2000000
