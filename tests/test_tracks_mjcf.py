@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 import mujoco
 import numpy as np
@@ -182,22 +183,22 @@ def test_elevated_banked_track_uses_slabs_and_holds_a_ball():
 
 def _road_heights(m, d, track, e_frac, s):
     """Heights of the collision road under the points at ``e_frac`` of the half width (rays
-    down that see only the ``road_*`` pieces)."""
+    down that see only the ``road_<i>`` pieces: the visual ribbon lies above them)."""
     from mjrace.tracks.mjcf_geometry import surface_points
 
-    alpha = m.geom_rgba[:, 3].copy()
-    for i in range(m.ngeom):
-        if not m.geom(i).name.startswith("road_"):
-            m.geom_rgba[i, 3] = 0.0  # mj_ray skips invisible geoms
+    groups = m.geom_group.copy()
+    for i in range(m.ngeom):  # the pieces in group 0, everything else out of the rays' mask
+        m.geom_group[i] = 0 if re.fullmatch(r"road_\d+", m.geom(i).name) else 5
+    mask = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
     gid = np.zeros(1, dtype=np.int32)
     out = []
     for si in s:
         w = float(track.width_left(si) if e_frac > 0 else track.width_right(si))
         p = surface_points(track, np.array(si), e_frac * w)
-        dist = mujoco.mj_ray(m, d, p + [0.0, 0.0, 2.0], np.array([0.0, 0.0, -1.0]), None, 1, -1, gid)
+        dist = mujoco.mj_ray(m, d, p + [0.0, 0.0, 2.0], np.array([0.0, 0.0, -1.0]), mask, 1, -1, gid)
         assert dist > 0, (si, e_frac)
         out.append((p[2] + 2.0 - dist, p[2]))
-    m.geom_rgba[:, 3] = alpha
+    m.geom_group[:] = groups
     return np.array(out)
 
 
@@ -216,6 +217,31 @@ def test_banked_road_has_no_steps_at_the_joints_of_its_pieces():
         assert np.max(np.abs(h[:, 0] - h[:, 1])) < 0.04, e_frac
         # the largest change per 5 cm is the road's own slope (12 % at most: 6 mm), no step
         assert np.max(np.abs(np.diff(h[:, 0]))) < 0.008, e_frac
+
+
+def test_twisted_road_pieces_are_split_into_strips_without_kinks():
+    """A piece whose four top corners are not coplanar (climbing through a bend, changing
+    banking) is split across the road until the kink of its surface along the road is at most
+    ``slab_max_kink_rad``: rays every centimetre see no slope change above it away from the
+    joints; one piece per cross-section kinks by several times that along its diagonal."""
+    tr = generate_track(31, "cw", "moderate", GeneratorConfig(elevation_amplitude_m=2.0,
+                                                               bank_max_rad=np.radians(6.0)))
+    s = np.arange(30.0, 60.0, 0.01)
+    n = max(8, int(np.ceil(tr.length / TrackMjcfConfig().slab_length_m)))
+    joints = np.linspace(0.0, tr.length, n + 1)
+    away = np.min(np.abs(s[1:-1, None] - joints[None, :]), axis=1) > 0.03
+    kinks = {}
+    for tol in (0.001, 1.0):
+        cfg = TrackMjcfConfig(checkpoint_spacing_m=0, slab_max_kink_rad=tol)
+        m = build_track_spec(tr, cfg).compile()
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        h = _road_heights(m, d, tr, 0.5, s)[:, 0]
+        kinks[tol] = np.abs(np.diff(h, 2) / 0.01)[away]
+        pieces = sum(1 for i in range(m.ngeom) if re.fullmatch(r"road_\d+", m.geom(i).name))
+        assert (pieces > n) == (tol < 1.0)
+    assert np.max(kinks[0.001]) < 0.0015, np.max(kinks[0.001])
+    assert np.max(kinks[1.0]) > 0.003
 
 
 @pytest.mark.parametrize("piece_m", [0.0, 7.0, 20.0])

@@ -16,6 +16,7 @@ reads them every physics step. Writing ``data.ctrl`` and calling ``mujoco.mj_ste
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from collections.abc import Sequence
@@ -28,9 +29,11 @@ import numpy as np
 from mjrace import collision as col
 from mjrace.errors import ConfigError
 from mjrace.mjutil import compile_spec
+from mjrace.sim import road_contact as rc
 from mjrace.tracks.mjcf import add_skybox, add_track_to_spec
+from mjrace.tracks.mjcf_config import TrackMjcfConfig
 from mjrace.vehicle import callback as cb
-from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, CarLook, CarNames, LidarLayout, add_car
+from mjrace.vehicle.car_mjcf import WHEEL_BASE_QUAT, WHEELS, CarLook, CarNames, LidarLayout, add_car
 from mjrace.vehicle.dynamics import model_coeffs
 from mjrace.vehicle.params import CarParams, load_car
 from mjrace.vehicle.tire import check_tire_scale
@@ -72,8 +75,21 @@ class WorldOptions:
     process; see :func:`mjrace.vehicle.callback.resolve_backend`). Both give the same forces to
     the last bit (tests/test_native_tire.py)."""
 
+    road_contact: str = "auto"
+    """What the cars' support spheres stand on where the track has elevation or banking:
+    ``"planes"`` (one plane per support, tangent to the track's analytic surface under it and
+    placed every control step: :mod:`mjrace.sim.road_contact`), ``"mesh"`` (the convex road
+    pieces themselves, whose joints throw a car without suspension into the air at speed;
+    kept to compare) or ``"auto"``: planes on such a track. A flat track is one plane either
+    way (the same model as before the option)."""
+    road: rc.RoadContactConfig = rc.RoadContactConfig()
+    """How the tangent planes are placed (``road_contact`` planes only)."""
+
     def __post_init__(self) -> None:
         cb.resolve_backend(self.tire_backend)  # unknown name, or numba missing: ConfigError
+        if self.road_contact not in rc.ROAD_CONTACTS:
+            raise ConfigError(f"WorldOptions.road_contact must be one of {', '.join(rc.ROAD_CONTACTS)}, "
+                              f"got {self.road_contact!r}")  # fmt: skip
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -192,7 +208,10 @@ class World:
         spec.visual.global_.offwidth = 1280
         spec.visual.global_.offheight = 720
         self._track_geoms = None
+        self._planes = rc.uses_planes(self.options.road_contact, self.track)
         if self.track is not None:
+            if self._planes:  # the cars stand on tangent planes: no collision pieces
+                track_config = dataclasses.replace(track_config or TrackMjcfConfig(), road_pieces=False)
             self._track_geoms = add_track_to_spec(spec, self.track, track_config)
         else:
             add_skybox(spec)
@@ -215,6 +234,11 @@ class World:
         for i, p in enumerate(self.cars):
             pose = (0.0, -i * self.options.spawn_spacing * p.width, 0.0)
             self._car_names.append(add_car(spec, p, i, pose, 0.0, self.lidar, self.look))
+        if self._planes:
+            for names in self._car_names:
+                bodies = [rc.plane_names(names.body, w)[0] for w in WHEELS]
+                rc.add_planes(spec, names.supports, bodies, self.look.support_solref,
+                              self.options.road, col.GROUP_HIDDEN)  # fmt: skip
         return spec
 
     def _cache_ids(self) -> None:
@@ -271,6 +295,13 @@ class World:
         self._wheel_ids_flat = self.wheel_geom_ids.ravel()
         self._wheel_buf = np.zeros((self._wheel_ids_flat.size, 4))
         self._wheel_angle_list = [0.0] * self.n_cars
+        self._road: rc.RoadContact | None = None
+        if self._planes:
+            sup = [[gid(g) for g in n.supports] for n in names]
+            bodies = [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, rc.plane_names(n.body, w)[0])
+                       for w in WHEELS] for n in names]  # fmt: skip
+            self._road = rc.RoadContact(self.track, m, np.array(sup), np.array(bodies), self._dadr,
+                                        self.control_dt, self.options.road)  # fmt: skip
 
     def _tire_forces(self, data: mujoco.MjData) -> cb.AnyTireForces:
         return cb.make_tire_forces(
@@ -313,6 +344,15 @@ class World:
             poses[i, 2] = float(tr.heading(0.0))
         return poses
 
+    def _surface_at(self, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """The road surface point under ``(x, y)`` on the branch a car heading ``yaw`` is on,
+        and the surface's unit normal there."""
+        tr = self.track
+        s, e = tr.to_frenet(np.array([[x, y]]), yaw=np.array([yaw]))
+        s, e = float(np.ravel(s)[0]), float(np.ravel(e)[0])
+        point, normal = tr.surface_frames(np.array([s]), np.array([e]))
+        return point[0], normal[0]
+
     def _ground_z(self, x: float, y: float, yaw: float) -> float:
         """Height of the road under ``(x, y)`` for a car heading ``yaw``: where the track
         crosses itself, on the branch the car points along (a car on the grid at a crossing
@@ -344,13 +384,26 @@ class World:
             x, y, yaw = P[i, :3]
             vx = P[i, 3] if P.shape[1] == 4 else 0.0
             a, b = self._qadr[i], self._dadr[i]
-            d.qpos[a : a + 3] = (x, y, self._ground_z(x, y, yaw) + self._cg[i])
-            d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-            d.qvel[b : b + 3] = (vx * math.cos(yaw), vx * math.sin(yaw), 0.0)
+            if self._road is None:
+                d.qpos[a : a + 3] = (x, y, self._ground_z(x, y, yaw) + self._cg[i])
+                d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+                d.qvel[b : b + 3] = (vx * math.cos(yaw), vx * math.sin(yaw), 0.0)
+            else:  # standing on the road surface, tilted with it, moving along it
+                point, normal = self._surface_at(x, y, yaw)
+                d.qpos[a : a + 3] = point + self._cg[i] * normal
+                quat = rc.tilt_quat(tuple(normal), yaw)
+                d.qpos[a + 3 : a + 7] = quat
+                fwd = np.zeros(3)
+                mujoco.mju_rotVecQuat(fwd, np.array([vx, 0.0, 0.0]), np.array(quat))
+                d.qvel[b : b + 3] = fwd
         self.last_actions[:] = 0.0  # mj_resetData zeroed ctrl, the cars' inputs
         self._wheel_angle_list = [0.0] * self.n_cars
         self.diverged = False
         self.diverge_reason = ""
+        if self._road is not None:
+            mujoco.mj_kinematics(m, d)  # where the supports are
+            self._road.reset()
+            self._road.place(d, yaw=P[:, 2])
         mujoco.mj_forward(m, d)
         self.sync_visuals()
         return self.car_states()
@@ -437,6 +490,8 @@ class World:
             return
         n = self.n_substeps if nstep is None else int(nstep)
         d = self.data
+        if self._road is not None:
+            self._road.place(d)
         warning = d.warning.number
         before = warning.tolist()
         mujoco.mj_step(self.model, d, nstep=n)

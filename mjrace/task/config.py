@@ -89,6 +89,9 @@ class EnvConfig:
         control_dt: control period in seconds (one env step).
         t_s: curriculum parameter of the tire model (1: the real tire).
         raceline_width_m: width the racing line keeps clear; ``None``: car width plus margin.
+        road_contact: what the cars stand on where the track has elevation or banking
+            (:class:`~mjrace.sim.world.WorldOptions` ``road_contact``: ``"auto"``, ``"planes"``
+            or ``"mesh"``).
         race: race rules (:class:`~mjrace.sim.race.RaceConfig`).
         lidar: lidar settings (:class:`~mjrace.sim.lidar.LidarConfig`).
         reward: reward weights (:class:`~mjrace.task.reward.RewardConfig`).
@@ -107,6 +110,7 @@ class EnvConfig:
     control_dt: float = 0.02
     t_s: float = 1.0
     raceline_width_m: float | None = None
+    road_contact: str = "auto"
     race: RaceConfig = field(default_factory=RaceConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -21,7 +21,7 @@ import numpy as np
 from mjrace.control.cbf import CBFShield
 from mjrace.sim.lidar import Lidar
 from mjrace.sim.race import EndReason, Race
-from mjrace.sim.world import World
+from mjrace.sim.world import World, WorldOptions
 from mjrace.task import assets as env_assets
 from mjrace.task.config import EnvConfig
 from mjrace.task.observation import OBS_FIELDS, Observer
@@ -66,6 +66,7 @@ class RaceCore:
             control_dt=config.control_dt,
             t_s=config.t_s,
             lidar=LidarLayout(n_rays=config.lidar.n_rays, fov=math.radians(config.lidar.fov_deg)),
+            options=WorldOptions(road_contact=config.road_contact),
         )
         self.model = self.world.model
         self.data = self.world.data

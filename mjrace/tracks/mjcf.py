@@ -154,22 +154,46 @@ def _add_slabs(spec, track, cfg, geoms: TrackGeoms, sink: MeshSink) -> None:
         right = surface_points(track, sk_arr, -float(track.width_right(sk)) - margin)
         left = surface_points(track, sk_arr, float(track.width_left(sk)) + margin)
         section.append((right, left))
+    count = 0
     for k in range(n):
         (r_a, l_a), (r_b, l_b) = section[k], section[k + 1]
-        top = np.array([r_a, l_a, r_b, l_b])
-        tx = 0.5 * ((r_b + l_b) - (r_a + l_a))
-        ly = 0.5 * ((l_a + l_b) - (r_a + r_b))
-        up = np.cross(tx, ly)
-        up /= np.linalg.norm(up)
-        v = np.concatenate([top, top - cfg.slab_thickness_m * up])
-        name = f"road_{k}"
-        sink.add(spec, name, v, _SLAB_FACES)
-        spec.worldbody.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
-            contype=GROUND_CONTYPE, conaffinity=GROUND_CONAFFINITY, group=GROUP_ROAD,
-            material="mjrace_road", condim=1,
-        )
-        geoms.road.append(name)
+        strips = _strip_count(r_a, l_a, r_b, l_b, cfg)
+        for j in range(strips):
+            f0, f1 = j / strips, (j + 1) / strips
+            top = np.array([r_a + f0 * (l_a - r_a), r_a + f1 * (l_a - r_a),
+                            r_b + f0 * (l_b - r_b), r_b + f1 * (l_b - r_b)])  # fmt: skip
+            tx = 0.5 * ((top[2] + top[3]) - (top[0] + top[1]))
+            ly = 0.5 * ((top[1] + top[3]) - (top[0] + top[2]))
+            up = np.cross(tx, ly)
+            up /= np.linalg.norm(up)
+            v = np.concatenate([top, top - cfg.slab_thickness_m * up])
+            name = f"road_{count}"
+            count += 1
+            sink.add(spec, name, v, _SLAB_FACES)
+            spec.worldbody.add_geom(
+                name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
+                contype=GROUND_CONTYPE, conaffinity=GROUND_CONAFFINITY, group=GROUP_ROAD,
+                material="mjrace_road", condim=1,
+            )
+            geoms.road.append(name)
+
+
+def _strip_count(r_a, l_a, r_b, l_b, cfg) -> int:
+    """Strips across the road for the piece between two cross-sections, so that the kink along
+    the road inside each strip stays within ``cfg.slab_max_kink_rad``.
+
+    The four corners of a piece are not coplanar wherever the road curves in plan while it
+    climbs, or where its banking changes (the cross-sections are straight but not parallel in
+    3-D), and a convex hull's top over four such corners is a roof of two triangles with a kink
+    along their diagonal of about twist / length, whatever the length: on a generated track with
+    2 m of elevation 0.005 rad in every piece, which throws a car without suspension off its
+    supports at speed. A strip 1/k of the width has 1/k of the twist."""
+    n = np.cross(l_a - r_a, r_b - r_a)
+    n /= np.linalg.norm(n)
+    twist = abs(float(np.dot(n, l_b - r_a)))
+    length = 0.5 * float(np.linalg.norm((r_b + l_b) - (r_a + l_a)))
+    k = int(np.ceil(twist / (cfg.slab_max_kink_rad * max(length, 1e-9)) - 1e-9))
+    return min(max(1, k), cfg.slab_max_strips)
 
 
 def add_track_to_spec(
@@ -220,7 +244,8 @@ def add_track_to_spec(
                     material="mjrace_ground", condim=1)
         geoms.road.append("road")
     else:
-        _add_slabs(spec, track, cfg, geoms, sink)
+        if cfg.road_pieces:
+            _add_slabs(spec, track, cfg, geoms, sink)
         drop = 2.0 * cfg.wall_height_m + float(np.max(np.abs(np.tan(track.banking(s_all))))) * \
             float(np.max(track.width_left(s_all) + track.width_right(s_all)))
         wb.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE,

@@ -36,6 +36,14 @@ class TrackMjcfConfig:
         slab_length_m: length of a road slab along the centerline (elevation/banking only).
         slab_thickness_m: thickness of a road slab.
         slab_margin_m: slabs reach this far beyond the boundaries (under the walls).
+        slab_max_kink_rad: a slab whose four top corners are not coplanar (twist) is split
+            across the road into strips until the kink of each strip's surface along the road
+            (twist over length) is at most this.
+        slab_max_strips: the most strips per slab.
+        road_pieces: build the slabs at all (elevation/banking only). A
+            :class:`~mjrace.sim.world.World` whose cars stand on tangent planes
+            (:mod:`mjrace.sim.road_contact`) leaves them out: nothing in it would touch them
+            and they cost the collision broadphase (1,400 geoms on a 290 m generated track).
         kerb_width_m: width of the kerb stripes inside each boundary (visual only).
         kerb_stripe_length_m: length of one red or white kerb stripe.
         visual_step_m: spacing along s of the road and kerb mesh vertices.
@@ -83,6 +91,9 @@ class TrackMjcfConfig:
     slab_length_m: float = 2.0
     slab_thickness_m: float = 0.3
     slab_margin_m: float = 0.5
+    slab_max_kink_rad: float = 0.001
+    slab_max_strips: int = 16
+    road_pieces: bool = True
     kerb_width_m: float = 0.4
     kerb_stripe_length_m: float = 1.0
     visual_step_m: float = 0.5

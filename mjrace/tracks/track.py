@@ -20,6 +20,7 @@ positive when the left edge is higher than the right edge).
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -95,6 +96,31 @@ class _UniformSpline:
         d1 = (3.0 * c0 * t + 2.0 * c1) * t + c2
         d2 = 6.0 * c0 * t + 2.0 * c1
         return val, d1, d2
+
+
+class _PiecewiseCubic:
+    """Value and slope of a scipy ``CubicSpline`` from its coefficients (no argument checks:
+    the scalar-sized fast path of :meth:`Track.surface_frames`)."""
+
+    def __init__(self, spline: CubicSpline) -> None:
+        self._x = np.asarray(spline.x, dtype=float)
+        self._c = np.asarray(spline.c, dtype=float).reshape(4, -1)
+        self._last = self._c.shape[1] - 1
+        self._knots = self._x.tolist()
+        self._rows = self._c.T.tolist()
+
+    def at(self, s: float) -> tuple[float, float]:
+        """:meth:`value_slope` of one point, in scalar ``math``."""
+        i = min(max(bisect.bisect_right(self._knots, s) - 1, 0), self._last)
+        c0, c1, c2, c3 = self._rows[i]
+        t = s - self._knots[i]
+        return ((c0 * t + c1) * t + c2) * t + c3, (3.0 * c0 * t + 2.0 * c1) * t + c2
+
+    def value_slope(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        i = np.clip(np.searchsorted(self._x, s, side="right") - 1, 0, self._last)
+        t = s - self._x[i]
+        c0, c1, c2, c3 = self._c[0, i], self._c[1, i], self._c[2, i], self._c[3, i]
+        return ((c0 * t + c1) * t + c2) * t + c3, (3.0 * c0 * t + 2.0 * c1) * t + c2
 
 
 def _periodic_spline(s: np.ndarray, values: np.ndarray, period: float) -> CubicSpline:
@@ -278,6 +304,76 @@ class Track:
         if self._bank is None:
             return np.zeros(np.shape(s))
         return self._bank(self.wrap(s))
+
+    def surface_frames(self, s: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Road surface points ``(n, 3)`` at Frenet ``(s, e)`` and the surface's unit normals
+        there (pointing up).
+
+        The surface is ``p(s, e) = (xy(s) + e n(s), z(s) + e tan bank(s))``, the one the MJCF
+        road is built from (:func:`~mjrace.tracks.mjcf_geometry.surface_points`); its normal is
+        the cross product of the exact partial derivatives, along the road
+        ``(t (1 - kappa e), z' + e bank' / cos^2 bank)`` and across it ``(n, tan bank)``. For a
+        few points at a time (the cars' wheels every control step): one interval search per
+        spline on their coefficients, no spline calls."""
+        s = self.wrap(np.atleast_1d(np.asarray(s, dtype=float)))
+        e = np.atleast_1d(np.asarray(e, dtype=float))
+        c, d1, d2 = self._xy.all(s)
+        speed = np.hypot(d1[:, 0], d1[:, 1])
+        tx, ty = d1[:, 0] / speed, d1[:, 1] / speed
+        kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+        zero = np.zeros_like(s)
+        z, dz = self._surface_z.value_slope(s) if self._z is not None else (zero, zero)
+        tb = dtb = zero
+        if self._bank is not None:
+            b, db = self._surface_bank.value_slope(s)
+            tb, dtb = np.tan(b), db / np.cos(b) ** 2
+        points = np.stack([c[:, 0] - e * ty, c[:, 1] + e * tx, z + e * tb], axis=1)
+        stretch = 1.0 - kappa * e
+        along = np.stack([tx * stretch, ty * stretch, dz + e * dtb], axis=1)
+        across = np.stack([-ty, tx, tb], axis=1)
+        normal = np.cross(along, across)
+        return points, normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+    def surface_frame(self, s: float, e: float) -> tuple[float, float, float, float, float, float]:
+        """:meth:`surface_frames` of one point in scalar ``math``: ``(x, y, z, nx, ny, nz)``
+        (the control loop's path, a few microseconds, for each wheel of each car)."""
+        sp = self._xy
+        s = s % self.length
+        i = min(int(s * sp._inv_h), sp._last)
+        ax, ay, bx, by, cx, cy, dx, dy = sp.rows[i]
+        t = s - sp.knots[i]
+        px = ((ax * t + bx) * t + cx) * t + dx
+        py = ((ay * t + by) * t + cy) * t + dy
+        vx = (3.0 * ax * t + 2.0 * bx) * t + cx
+        vy = (3.0 * ay * t + 2.0 * by) * t + cy
+        wx, wy = 6.0 * ax * t + 2.0 * bx, 6.0 * ay * t + 2.0 * by
+        speed = math.hypot(vx, vy)
+        tx, ty = vx / speed, vy / speed
+        kappa = (vx * wy - vy * wx) / (speed * speed * speed)
+        z = dz = tb = dtb = 0.0
+        if self._z is not None:
+            z, dz = self._surface_z.at(s)
+        if self._bank is not None:
+            b, db = self._surface_bank.at(s)
+            tb = math.tan(b)
+            cb = math.cos(b)
+            dtb = db / (cb * cb)
+        stretch = 1.0 - kappa * e
+        ux, uy, uz = tx * stretch, ty * stretch, dz + e * dtb  # along the road
+        # across the road: (-ty, tx, tb); normal = along x across
+        nx = uy * tb - uz * tx
+        ny = -uz * ty - ux * tb
+        nz = ux * tx + uy * ty
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        return px - e * ty, py + e * tx, z + e * tb, nx / norm, ny / norm, nz / norm
+
+    @functools.cached_property
+    def _surface_z(self) -> _PiecewiseCubic:
+        return _PiecewiseCubic(self._z)
+
+    @functools.cached_property
+    def _surface_bank(self) -> _PiecewiseCubic:
+        return _PiecewiseCubic(self._bank)
 
     @property
     def is_flat(self) -> bool:
