@@ -32,6 +32,7 @@ from mjrace.raceline.io import (
 )
 from mjrace.raceline.speed_profile import lap_time as _lap_time
 from mjrace.raceline.speed_profile import speed_profile_closed
+from mjrace.raceline.terrain import terrain_along
 from mjrace.tracks.track import Track, TrackSampling
 
 #: Smallest width stored in :attr:`Raceline.path` (m); Track needs positive widths and a line
@@ -68,17 +69,21 @@ def evaluate_line(
     w_left: float | np.ndarray = 1.0,
     name: str = "raceline",
     v_min: float = 0.1,
+    track: Track | None = None,
 ) -> LineEvaluation:
     """Spline a closed line through ``xy``, sample it every ``step`` metres and drive it.
 
     The same procedure evaluates our line and any other (e.g. the racetrack database's), so that
-    their lap times compare like for like.
+    their lap times compare like for like. With the ``track`` the line lies on, the speed
+    profile takes its grade, banking and crests into its limits
+    (:mod:`mjrace.raceline.terrain`; nothing changes on a flat track).
     """
     sampling = TrackSampling(spline_step_m=min(0.5, step), lookup_step_m=min(0.25, step / 2))
     path = Track(xy, w_right, w_left, name=name, sampling=sampling)
     s = path.sample(step)
     kappa = path.curvature(s)
-    vx, ax = speed_profile_closed(s, kappa, ggv, path.length)
+    terrain = None if track is None else terrain_along(track, path.xy(s), path.heading(s), s, path.length)
+    vx, ax = speed_profile_closed(s, kappa, ggv, path.length, terrain)
     vx = np.maximum(vx, v_min)
     return LineEvaluation(
         path, s, path.xy(s), path.heading(s), kappa, vx, ax, _lap_time(s, vx, path.length)
@@ -192,7 +197,7 @@ def raceline_from_offsets(
     xy = track.to_cartesian(s_center, offset)
     wl = np.maximum(track.width_left(s_center) - offset, MIN_PATH_WIDTH_M)
     wr = np.maximum(track.width_right(s_center) + offset, MIN_PATH_WIDTH_M)
-    ev = evaluate_line(xy, ggv, step, wr, wl, name=f"{track.name}-raceline", v_min=v_min)
+    ev = evaluate_line(xy, ggv, step, wr, wl, name=f"{track.name}-raceline", v_min=v_min, track=track)
     return Raceline(
         ev.path, ev.s, ev.xy, ev.psi, ev.kappa, ev.vx, ev.ax, ev.lap_time,
         np.asarray(s_center, dtype=float), np.asarray(offset, dtype=float), float(track.length),
@@ -251,7 +256,8 @@ def read_raceline(path: str | Path, track: Track | None = None, ggv: GGV | None 
         s_path = s - s[0]
     vx, ax = data[:, 5], data[:, 6]
     if ggv is not None:
-        vx, ax = speed_profile_closed(s_path, data[:, 4], ggv, pathtrack.length)
+        terrain = None if track is None else terrain_along(track, xy, data[:, 3], s_path, pathtrack.length)
+        vx, ax = speed_profile_closed(s_path, data[:, 4], ggv, pathtrack.length, terrain)
     lt = _lap_time(s_path, np.maximum(vx, 1e-3), pathtrack.length)
     return Raceline(
         pathtrack, s_path, xy, data[:, 3], data[:, 4], vx, ax, lt, s_c, e, center_len,

@@ -16,36 +16,106 @@ that is reached) and run once round the loop.
 
 The lap time assumes a constant acceleration on each segment:
 ``dt_i = 2 ds_i / (v_i + v_{i+1})``.
+
+On a road with elevation and banking (a :class:`Terrain` along the path) gravity enters the
+limits (a point mass on the road surface, grade ``theta``, banking ``phi`` positive with the left
+edge higher, vertical curvature ``kappa_v`` of the path's height profile, > 0 in a dip):
+
+* the tires carry the in-plane lateral force ``v^2 kappa cos(phi) + g cos(theta) sin(phi)``
+  (a corner banked into the turn needs less), within ``a_lat_max(v)``;
+* the longitudinal force ``a_x + g sin(theta)`` (climbing costs traction, a downhill brakes
+  worse), within the ellipse as above;
+* the road presses on the car with ``g cos(theta) cos(phi) - v^2 kappa sin(phi) + v^2 kappa_v``
+  per unit mass, which must stay above ``Terrain.min_load_fraction`` of ``g``: over a crest
+  faster than that the car leaves the road.
+
+The tire forces of eq. 2 do not depend on the load (``D`` is a force), so the friction limits
+are not scaled by it. Without a terrain (a flat road) the profile is the plain one, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from mjrace.errors import RacelineError
 from mjrace.raceline.ggv import GGV
 
+#: gravitational acceleration of the terrain terms (m/s^2)
+GRAVITY = 9.81
 
-def lateral_speed_limit(kappa: np.ndarray, ggv: GGV, iterations: int = 30) -> np.ndarray:
-    """Highest speed with ``v^2 |kappa| <= a_lat_max(v)`` and ``v <= v_max`` at each point.
+
+@dataclass(frozen=True)
+class Terrain:
+    """Grade, banking and vertical curvature at each point of a path (see the module docstring).
+
+    Attributes:
+        grade: ``(N,)`` slope angle of the path (rad, > 0 climbing).
+        bank: ``(N,)`` banking angle of the road (rad, > 0 with the left edge higher).
+        kappa_v: ``(N,)`` vertical curvature of the path's height profile (1/m, > 0 in a dip,
+            < 0 over a crest).
+        min_load_fraction: the road must press on the car with at least this fraction of its
+            weight on flat ground (keeps a margin to leaving the road over a crest).
+    """
+
+    grade: np.ndarray
+    bank: np.ndarray
+    kappa_v: np.ndarray
+    min_load_fraction: float = 0.3
+
+    def take(self, idx: np.ndarray) -> Terrain:
+        """The terrain at the points ``idx`` (reordering for the passes)."""
+        return Terrain(self.grade[idx], self.bank[idx], self.kappa_v[idx], self.min_load_fraction)
+
+    def reversed(self) -> Terrain:
+        return self.take(np.arange(len(self.grade))[::-1])
+
+    def lateral_demand(self, v: np.ndarray | float, kappa: np.ndarray | float, i=slice(None)):  # type: ignore[no-untyped-def]
+        """In-plane lateral acceleration the tires must give at speed ``v``."""
+        return v * v * kappa * np.cos(self.bank[i]) + GRAVITY * np.cos(self.grade[i]) * np.sin(self.bank[i])
+
+    def load(self, v: np.ndarray | float, kappa: np.ndarray | float, i=slice(None)):  # type: ignore[no-untyped-def]
+        """Normal acceleration with which the road holds the car at speed ``v``."""
+        return (GRAVITY * np.cos(self.grade[i]) * np.cos(self.bank[i])
+                - v * v * kappa * np.sin(self.bank[i]) + v * v * self.kappa_v[i])  # fmt: skip
+
+
+def lateral_speed_limit(
+    kappa: np.ndarray, ggv: GGV, iterations: int = 30, terrain: Terrain | None = None
+) -> np.ndarray:
+    """Highest speed with ``v^2 |kappa| <= a_lat_max(v)`` and ``v <= v_max`` at each point
+    (with a ``terrain``: its lateral demand within ``a_lat_max(v)`` and its load above the
+    minimum).
 
     Solved by bisection on ``v`` (vectorised), which works for any tabulated ``a_lat_max(v)``.
     """
-    k = np.abs(np.asarray(kappa, dtype=float))
+    if terrain is None:
+        k = np.abs(np.asarray(kappa, dtype=float))
+
+        def ok_at(v: np.ndarray) -> np.ndarray:
+            return v * v * k <= ggv.a_lat_max(v)
+    else:
+        k = np.asarray(kappa, dtype=float)
+        floor = terrain.min_load_fraction * GRAVITY
+
+        def ok_at(v: np.ndarray) -> np.ndarray:
+            return (np.abs(terrain.lateral_demand(v, k)) <= ggv.a_lat_max(v)) & (terrain.load(v, k) >= floor)
+
     lo = np.zeros_like(k)
     hi = np.full_like(k, ggv.v_max)
-    ok_hi = hi * hi * k <= ggv.a_lat_max(hi)
+    ok_hi = ok_at(hi)
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        ok = mid * mid * k <= ggv.a_lat_max(mid)
+        ok = ok_at(mid)
         lo = np.where(ok, mid, lo)
         hi = np.where(ok, hi, mid)
     return np.where(ok_hi, ggv.v_max, lo)
 
 
-def _pass(v_cap: np.ndarray, kappa: np.ndarray, ds: np.ndarray, ggv: GGV, accel: bool) -> None:
+def _pass(v_cap: np.ndarray, kappa: np.ndarray, ds: np.ndarray, ggv: GGV, accel: bool,
+          terrain: Terrain | None = None) -> None:  # fmt: skip
     """One forward pass in place over ``v_cap`` (the backward pass is a forward pass on reversed
     arrays with the braking limit). ``ds[i]`` is the distance from point i to point i+1."""
     grid = ggv.v_grid
@@ -53,13 +123,23 @@ def _pass(v_cap: np.ndarray, kappa: np.ndarray, ds: np.ndarray, ggv: GGV, accel:
     long_t = ggv.a_accel if accel else ggv.a_brake
     n = len(v_cap)
     v = float(v_cap[0])
+    if terrain is not None:
+        lat_g = (GRAVITY * np.cos(terrain.grade) * np.sin(terrain.bank)).tolist()
+        cos_b = np.cos(terrain.bank).tolist()
+        # gravity along the path: it slows a car that climbs and speeds one that descends; in
+        # the braking pass (reversed arrays, still driven forwards) it helps the brakes uphill
+        along = (GRAVITY * np.sin(terrain.grade) * (-1.0 if accel else 1.0)).tolist()
     for i in range(n - 1):
         vi = v
         a_lat_max = float(np.interp(vi, grid, lat_t))
         a_long = float(np.interp(vi, grid, long_t))
-        ratio = vi * vi * abs(kappa[i]) / a_lat_max
-        a = a_long * math.sqrt(1.0 - ratio * ratio) if ratio < 1.0 else 0.0
-        v_next = math.sqrt(vi * vi + 2.0 * a * ds[i])
+        if terrain is None:
+            ratio = vi * vi * abs(kappa[i]) / a_lat_max
+            a = a_long * math.sqrt(1.0 - ratio * ratio) if ratio < 1.0 else 0.0
+        else:
+            ratio = abs(vi * vi * kappa[i] * cos_b[i] + lat_g[i]) / a_lat_max
+            a = (a_long * math.sqrt(1.0 - ratio * ratio) if ratio < 1.0 else 0.0) + along[i]
+        v_next = math.sqrt(max(vi * vi + 2.0 * a * ds[i], 0.0))
         cap = v_cap[i + 1]
         v = v_next if v_next < cap else cap
         v_cap[i + 1] = v
@@ -72,6 +152,7 @@ def speed_profile(
     closed: bool = True,
     v_start: float | None = None,
     length: float | None = None,
+    terrain: Terrain | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fastest speed profile along a path under a g-g-v limit.
 
@@ -83,6 +164,7 @@ def speed_profile(
         v_start: for an open path, the speed at ``s[0]`` (default: as fast as allowed).
         length: loop length of a closed path; default ``s[-1] + (s[-1] - s[-2])`` (uniform
             spacing).
+        terrain: grade, banking and vertical curvature at the points (``None``: a flat road).
 
     Returns:
         ``(vx, ax)``: speed (m/s) and longitudinal acceleration (m/s^2) at each point; ``ax[i]`` is
@@ -93,12 +175,12 @@ def speed_profile(
     if closed:
         if length is None:
             length = float(s[-1] + (s[-1] - s[-2])) if len(s) > 1 else 0.0
-        return speed_profile_closed(s, kappa, ggv, length)
-    return _speed_profile_open(s, np.asarray(kappa, dtype=float), ggv, v_start)
+        return speed_profile_closed(s, kappa, ggv, length, terrain)
+    return _speed_profile_open(s, np.asarray(kappa, dtype=float), ggv, v_start, terrain)
 
 
 def speed_profile_closed(
-    s: np.ndarray, kappa: np.ndarray, ggv: GGV, length: float
+    s: np.ndarray, kappa: np.ndarray, ggv: GGV, length: float, terrain: Terrain | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`speed_profile` on a closed loop of total length ``length`` (``s`` without the
     endpoint)."""
@@ -111,7 +193,7 @@ def speed_profile_closed(
     if np.any(ds <= 0):
         bad = int(np.argmax(ds <= 0))
         raise RacelineError(f"speed profile: arc length not increasing at s = {s[bad]:.2f} m")
-    v_lim = lateral_speed_limit(kappa, ggv)
+    v_lim = lateral_speed_limit(kappa, ggv, terrain=terrain)
     i0 = int(np.argmin(v_lim))
     order = np.roll(np.arange(n), -i0)
     # Unrolled loop: points i0, i0+1, ..., i0-1, i0 (n + 1 points).
@@ -119,11 +201,12 @@ def speed_profile_closed(
     k_u = kappa[idx]
     ds_u = ds[order]
     cap = v_lim[idx].copy()
-    _pass(cap, k_u, ds_u, ggv, accel=True)
+    t_u = None if terrain is None else terrain.take(idx)
+    _pass(cap, k_u, ds_u, ggv, accel=True, terrain=t_u)
     # Backward: reverse the unrolled arrays; segment j of the reversed path is segment
     # n - 1 - j of the forward one.
     rev = cap[::-1].copy()
-    _pass(rev, k_u[::-1], ds_u[::-1], ggv, accel=False)
+    _pass(rev, k_u[::-1], ds_u[::-1], ggv, accel=False, terrain=None if t_u is None else t_u.reversed())
     v_u = rev[::-1]
     v = np.empty(n)
     v[order] = v_u[:-1]
@@ -134,7 +217,7 @@ def speed_profile_closed(
 
 
 def _speed_profile_open(
-    s: np.ndarray, kappa: np.ndarray, ggv: GGV, v_start: float | None
+    s: np.ndarray, kappa: np.ndarray, ggv: GGV, v_start: float | None, terrain: Terrain | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     n = len(s)
     if n < 2 or len(kappa) != n:
@@ -143,12 +226,12 @@ def _speed_profile_open(
     if np.any(ds <= 0):
         bad = int(np.argmax(ds <= 0))
         raise RacelineError(f"speed profile: arc length not increasing at s = {s[bad]:.2f} m")
-    cap = lateral_speed_limit(kappa, ggv)
+    cap = lateral_speed_limit(kappa, ggv, terrain=terrain)
     if v_start is not None:
         cap[0] = min(cap[0], float(v_start))
-    _pass(cap, kappa, ds, ggv, accel=True)
+    _pass(cap, kappa, ds, ggv, accel=True, terrain=terrain)
     rev = cap[::-1].copy()
-    _pass(rev, kappa[::-1], ds[::-1], ggv, accel=False)
+    _pass(rev, kappa[::-1], ds[::-1], ggv, accel=False, terrain=None if terrain is None else terrain.reversed())
     v = rev[::-1]
     ax = np.append((v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds), 0.0)
     return v, ax
