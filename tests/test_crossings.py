@@ -113,3 +113,36 @@ def test_lqr_laps_the_bridged_figure_eight_over_and_under_the_bridge(tmp_path):
     rows = list(csv.DictReader(trace.open()))
     at_crossing = [float(r["z"]) for r in rows if np.hypot(float(r["x"]), float(r["y"])) < 2.0]
     assert max(at_crossing) - min(at_crossing) > 4.0
+
+
+def test_the_bridge_has_a_deck_and_pillars_beside_the_road_below(tmp_path):
+    import mujoco
+
+    from mjrace.tracks.mjcf import TrackMjcfConfig, add_track_to_spec
+
+    tr = read_tum(_figure_eight(tmp_path / "eight.csv"))
+    (c,) = find_crossings(tr)
+    spec = mujoco.MjSpec()
+    geoms = add_track_to_spec(spec, tr, TrackMjcfConfig(checkpoint_spacing_m=0))
+    decks = [g for g in geoms.bridges if "_deck_" in g]
+    pillars = [g for g in geoms.bridges if "_pillar_" in g]
+    assert len(decks) > 20 and len(pillars) >= 4
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    s_low, win = (c.s_a, c.window_a) if c.separation_m > 0 else (c.s_b, c.window_b)
+    s_below = np.linspace(win[0], win[1], 200)
+    below = tr.xy(s_below)
+    for name in geoms.bridges:  # all visual: nothing for a car to hit
+        g = m.geom(name)
+        assert g.contype == 0 and g.conaffinity == 0
+    tops, bottoms = [], []
+    for name in pillars:
+        g = m.geom(name)
+        x, y, z = d.geom_xpos[g.id]
+        # beside the road below, not on it
+        assert np.min(np.hypot(below[:, 0] - x, below[:, 1] - y)) > float(tr.width_left(s_low)) + 1.0
+        tops.append(z + g.size[2])
+        bottoms.append(z - g.size[2])
+    # all from the ground plane, the tallest up to the deck over the lower road
+    assert np.ptp(bottoms) < 1e-9 and max(tops) > float(tr.elevation(s_low)) + 2.0

@@ -45,6 +45,7 @@ from mjrace.collision import (
 )
 from mjrace.errors import TrackError
 from mjrace.mjutil import compile_spec  # a World's callback must be off to compile
+from mjrace.tracks.crossings import find_crossings
 from mjrace.tracks.mjcf_config import RGBA, TrackGeoms, TrackMjcfConfig
 from mjrace.tracks.mjcf_geometry import (
     MeshSink,
@@ -196,6 +197,75 @@ def _strip_count(r_a, l_a, r_b, l_b, cfg) -> int:
     return min(max(1, k), cfg.slab_max_strips)
 
 
+def _bridge_span(track: Track, s_up: float, z_low: float, step: float) -> np.ndarray:
+    """Arc lengths (unwrapped, increasing) of the upper branch around ``s_up`` while its road
+    is more than a metre above the lower road's height ``z_low``: the bridge and its ramps'
+    raised parts."""
+    lo = hi = s_up
+    limit = 0.5 * track.length
+    while hi - s_up < limit and float(track.elevation(hi + step)) - z_low > 1.0:
+        hi += step
+    while s_up - lo < limit and float(track.elevation(lo - step)) - z_low > 1.0:
+        lo -= step
+    return np.arange(lo, hi + 0.5 * step, step)
+
+
+def _add_bridges(spec, track: Track, cfg: TrackMjcfConfig, geoms: TrackGeoms, sink: MeshSink,
+                 ground_z: float) -> None:  # fmt: skip
+    """A deck under the raised road of each bridge and pillars beside the road below it,
+    from the ground plane up (visual only: the road above holds the cars, the walls keep them
+    off the pillars)."""
+    for k, c in enumerate(find_crossings(track)):
+        if abs(c.separation_m) < 1.0:
+            continue
+        s_up, s_low, win_low = (c.s_b, c.s_a, c.window_a) if c.separation_m > 0 else (c.s_a, c.s_b, c.window_b)
+        z_low = float(track.elevation(s_low))
+        span = _bridge_span(track, s_up, z_low, cfg.slab_length_m)
+        if len(span) < 2:
+            continue
+        wt = cfg.wall_thickness_m
+        for i in range(len(span) - 1):
+            corners = []
+            for sk in (span[i], span[i + 1]):
+                sk_arr = np.array(track.wrap(sk))
+                for e in (-float(track.width_right(sk_arr)) - wt, float(track.width_left(sk_arr)) + wt):
+                    corners.append(surface_points(track, sk_arr, e) - [0.0, 0.0, 0.01])
+            top = np.array([corners[0], corners[1], corners[2], corners[3]])
+            v = np.concatenate([top, top - [0.0, 0.0, cfg.deck_thickness_m]])
+            name = f"bridge_{k}_deck_{i}"
+            sink.add(spec, name, v, _SLAB_FACES)
+            spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
+                                    contype=0, conaffinity=0, group=GROUP_ROAD,
+                                    material="mjrace_wall")  # fmt: skip
+            geoms.bridges.append(name)
+        # the road below, near the crossing: pillars keep clear of it
+        s_below = np.linspace(win_low[0], win_low[1] + (track.length if win_low[1] < win_low[0] else 0.0), 60)
+        below = track.xy(track.wrap(s_below))
+        w_below = np.maximum(track.width_left(track.wrap(s_below)), track.width_right(track.wrap(s_below)))
+        half = 0.5 * cfg.pillar_width_m
+        n_pillars = 0
+        for sk in np.arange(span[0], span[-1], cfg.pillar_spacing_m) + 0.5 * cfg.pillar_spacing_m:
+            sk_arr = np.array(track.wrap(sk))
+            for e in (-float(track.width_right(sk_arr)) - wt - half, float(track.width_left(sk_arr)) + wt + half):
+                p = surface_points(track, sk_arr, e)
+                gap = np.hypot(*(below - p[:2]).T) - w_below - wt
+                if np.min(gap) < cfg.pillar_clearance_m + half:
+                    continue
+                top_z = float(p[2]) - cfg.deck_thickness_m
+                if top_z - ground_z < 0.5:
+                    continue
+                name = f"bridge_{k}_pillar_{n_pillars}"
+                n_pillars += 1
+                spec.worldbody.add_geom(
+                    name=name, type=mujoco.mjtGeom.mjGEOM_BOX,
+                    size=[half, half, 0.5 * (top_z - ground_z)],
+                    pos=[float(p[0]), float(p[1]), 0.5 * (top_z + ground_z)],
+                    quat=yaw_quat(float(track.heading(sk_arr))), contype=0, conaffinity=0,
+                    group=GROUP_ROAD, material="mjrace_wall",
+                )  # fmt: skip
+                geoms.bridges.append(name)
+
+
 def add_track_to_spec(
     spec: mujoco.MjSpec, track: Track, config: TrackMjcfConfig | None = None,
     mesh_files: dict[str, bytes] | None = None,
@@ -253,6 +323,7 @@ def add_track_to_spec(
                     size=[float(half[0]), float(half[1]), 1.0], contype=0, conaffinity=0,
                     group=GROUP_ROAD, material="mjrace_ground")
         geoms.road_visual.append("ground")
+        _add_bridges(spec, track, cfg, geoms, sink, z_min - drop)
     # ---- visual road and kerbs
     sv = visual_samples(track, cfg)
     lift = np.array([0.0, 0.0, cfg.visual_lift_m])

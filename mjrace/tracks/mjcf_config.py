@@ -40,6 +40,10 @@ class TrackMjcfConfig:
             across the road into strips until the kink of each strip's surface along the road
             (twist over length) is at most this.
         slab_max_strips: the most strips per slab.
+        deck_thickness_m: thickness of a bridge deck below its road (visual).
+        pillar_spacing_m: spacing of the pillars along a bridge, each side of its road.
+        pillar_width_m: side of a pillar's square section.
+        pillar_clearance_m: a pillar stands at least this far outside the road below it.
         road_pieces: build the slabs at all (elevation/banking only). A
             :class:`~mjrace.sim.world.World` whose cars stand on tangent planes
             (:mod:`mjrace.sim.road_contact`) leaves them out: nothing in it would touch them
@@ -93,6 +97,10 @@ class TrackMjcfConfig:
     slab_margin_m: float = 0.5
     slab_max_kink_rad: float = 0.001
     slab_max_strips: int = 16
+    deck_thickness_m: float = 0.6
+    pillar_spacing_m: float = 12.0
+    pillar_width_m: float = 0.8
+    pillar_clearance_m: float = 1.0
     road_pieces: bool = True
     kerb_width_m: float = 0.4
     kerb_stripe_length_m: float = 1.0
@@ -134,6 +142,7 @@ class TrackGeoms:
         wall_left_visual: the left wall's ray/visual mesh geoms, in order of s.
         wall_right_visual: the right wall's ray/visual mesh geoms, in order of s.
         road_visual: road, kerb and ground visual geoms.
+        bridges: the decks and pillars of the bridges at crossings (visual).
         start_line: the start/finish band (white box) at ``s = 0``.
         start_squares: the band's dark squares.
         checkpoints: checkpoint marker geoms.
@@ -149,6 +158,7 @@ class TrackGeoms:
     wall_left_visual: list[str] = field(default_factory=list)
     wall_right_visual: list[str] = field(default_factory=list)
     road_visual: list[str] = field(default_factory=list)
+    bridges: list[str] = field(default_factory=list)
     start_line: str = "start_line"
     start_squares: list[str] = field(default_factory=list)
     checkpoints: list[str] = field(default_factory=list)
