@@ -84,6 +84,11 @@ class WorldOptions:
     way (the same model as before the option)."""
     road: rc.RoadContactConfig = rc.RoadContactConfig()
     """How the tangent planes are placed (``road_contact`` planes only)."""
+    load_sensitivity: bool = False
+    """Scale each axle's Pacejka peak ``D`` by the normal load on its supports over the static
+    one (touch sensors under the supports, read from the last physics step): a car over a crest
+    grips less, one pressed into a banked corner or a dip more, and a wheel in the air not at
+    all. Off by default: eq. 2 as printed, whose peaks are forces that do not depend on load."""
 
     def __post_init__(self) -> None:
         cb.resolve_backend(self.tire_backend)  # unknown name, or numba missing: ConfigError
@@ -233,7 +238,8 @@ class World:
         self._car_names: list[CarNames] = []
         for i, p in enumerate(self.cars):
             pose = (0.0, -i * self.options.spawn_spacing * p.width, 0.0)
-            self._car_names.append(add_car(spec, p, i, pose, 0.0, self.lidar, self.look))
+            self._car_names.append(add_car(spec, p, i, pose, 0.0, self.lidar, self.look,
+                                           load_sensors=self.options.load_sensitivity))  # fmt: skip
         if self._planes:
             for names in self._car_names:
                 bodies = [rc.plane_names(names.body, w)[0] for w in WHEELS]
@@ -304,10 +310,23 @@ class World:
                                         self.control_dt, self.options.road)  # fmt: skip
 
     def _tire_forces(self, data: mujoco.MjData) -> cb.AnyTireForces:
+        loads: dict = {}
+        if self.options.load_sensitivity:
+            m = self.model
+            g = abs(float(m.opt.gravity[2]))
+            adr = []
+            for n in self._car_names:
+                ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, s) for s in n.load_sensors]
+                first = int(m.sensor_adr[ids[0]])
+                if [int(m.sensor_adr[i]) for i in ids] != list(range(first, first + 4)):
+                    raise RuntimeError(f"the load sensors of {n.body} are not consecutive in sensordata")
+                adr.append(first)
+            static = [(p.m * g * p.l_r / (p.l_f + p.l_r), p.m * g * p.l_f / (p.l_f + p.l_r)) for p in self.cars]
+            loads = {"load_adr": adr, "static_loads": static}
         return cb.make_tire_forces(
             self.options.tire_backend, data, self.car_body_ids.tolist(), self._dadr.tolist(),
             [model_coeffs(p, self._t_s) for p in self.cars], self.ctrl_adr.tolist(),
-            self._delta_max.tolist(),
+            self._delta_max.tolist(), **loads,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ state

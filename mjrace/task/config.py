@@ -92,6 +92,8 @@ class EnvConfig:
         road_contact: what the cars stand on where the track has elevation or banking
             (:class:`~mjrace.sim.world.WorldOptions` ``road_contact``: ``"auto"``, ``"planes"``
             or ``"mesh"``).
+        load_sensitivity: scale each axle's Pacejka peak by its normal load
+            (:class:`~mjrace.sim.world.WorldOptions` ``load_sensitivity``; off: eq. 2 as printed).
         race: race rules (:class:`~mjrace.sim.race.RaceConfig`).
         lidar: lidar settings (:class:`~mjrace.sim.lidar.LidarConfig`).
         reward: reward weights (:class:`~mjrace.task.reward.RewardConfig`).
@@ -111,6 +113,7 @@ class EnvConfig:
     t_s: float = 1.0
     raceline_width_m: float | None = None
     road_contact: str = "auto"
+    load_sensitivity: bool = False
     race: RaceConfig = field(default_factory=RaceConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -66,7 +66,7 @@ class RaceCore:
             control_dt=config.control_dt,
             t_s=config.t_s,
             lidar=LidarLayout(n_rays=config.lidar.n_rays, fov=math.radians(config.lidar.fov_deg)),
-            options=WorldOptions(road_contact=config.road_contact),
+            options=WorldOptions(road_contact=config.road_contact, load_sensitivity=config.load_sensitivity),
         )
         self.model = self.world.model
         self.data = self.world.data

@@ -59,14 +59,20 @@ def _clamp_nb(x: float) -> float:
 
 
 @njit(cache=True)
-def tire_kernel(n, xmat, qvel, ctrl, qfrc, ints, prm):  # type: ignore[no-untyped-def]
+def tire_kernel(n, xmat, qvel, ctrl, qfrc, ints, prm, sd):  # type: ignore[no-untyped-def]
     """Every car's generalized tire force into ``qfrc`` (the body of
-    :meth:`mjrace.vehicle.callback.TireForces.__call__`, line for line)."""
+    :meth:`mjrace.vehicle.callback.TireForces.__call__`, line for line; the load-sensitive
+    peaks as :func:`mjrace.vehicle.callback.loaded_coeffs`)."""
     for i in range(n):
         r = ints[i, 0]
         b = ints[i, 1]
         k = ints[i, 2]
+        ld = ints[i, 3]
         p = prm[i]
+        kf = kr = 1.0
+        if ld >= 0:
+            kf = (sd[ld] + sd[ld + 1]) / p[23]
+            kr = (sd[ld + 2] + sd[ld + 3]) / p[24]
         d = ctrl[k]
         s = ctrl[k + 1]
         if not (_CTRL_LO <= d <= _CTRL_HI):
@@ -79,8 +85,12 @@ def tire_kernel(n, xmat, qvel, ctrl, qfrc, ints, prm):  # type: ignore[no-untype
         v0, v1, v2 = qvel[b], qvel[b + 1], qvel[b + 2]
         vx = exx * v0 + exy * v1 + exz * v2
         vy = eyx * v0 + eyy * v1 + eyz * v2
-        c = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11],
-             p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21])  # fmt: skip
+        if ld >= 0:
+            c = (p[0], p[1], p[2], p[3], p[4], p[5], p[6] * kf, p[7], p[8], p[9] * kr, p[10],
+                 p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21])  # fmt: skip
+        else:
+            c = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11],
+                 p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21])  # fmt: skip
         fx, fy, mz = _forces_nb(c, vx, vy, qvel[b + 5], d, s * p[22])
         qfrc[b] = fx * exx + fy * eyx
         qfrc[b + 1] = fx * exy + fy * eyy
@@ -96,16 +106,18 @@ def _dispatch_row(tab, j):  # type: ignore[no-untyped-def]
     ints = carray(_i64_ptr(tab[j, 6]), (n, CAR_INTS))
     prm = carray(_f64_ptr(tab[j, 7]), (n, CAR_FLOATS))
     # array views just long enough for the largest offset the cars read or write
-    hx = hv = hu = 0
+    hx = hv = hu = hs = 0
     for i in range(n):
         hx = max(hx, ints[i, 0] + 9)
         hv = max(hv, ints[i, 1] + 6)
         hu = max(hu, ints[i, 2] + 2)
+        hs = max(hs, ints[i, 3] + 4)  # 3 when no car reads loads: a view never indexed
     xmat = carray(_f64_ptr(tab[j, 1]), (hx,))
     qvel = carray(_f64_ptr(tab[j, 2]), (hv,))
     ctrl = carray(_f64_ptr(tab[j, 3]), (hu,))
     qfrc = carray(_f64_ptr(tab[j, 4]), (hv,))
-    tire_kernel(n, xmat, qvel, ctrl, qfrc, ints, prm)
+    sd = carray(_f64_ptr(tab[j, 8]), (hs,))
+    tire_kernel(n, xmat, qvel, ctrl, qfrc, ints, prm, sd)
 
 
 @njit(cache=True)

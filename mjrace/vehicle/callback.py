@@ -89,7 +89,8 @@ class TireForces:
 
     __slots__ = ("data", "body_ids", "dof_adr", "ctrl_adr", "delta_max", "coeffs", "_lo", "_hi",
                  "_rows", "_dofs", "_read_x", "_read_u", "_buf_v", "_buf_x", "_buf_f", "_buf_u",
-                 "_off_dof", "_off_x", "_off_u", "__weakref__")  # fmt: skip
+                 "_off_dof", "_off_x", "_off_u", "load_adr", "static_loads", "_loads",
+                 "__weakref__")  # fmt: skip
 
     def __init__(
         self,
@@ -99,6 +100,8 @@ class TireForces:
         coeffs: Sequence[Coeffs],
         ctrl_adr: Sequence[int],
         delta_max: Sequence[float],
+        load_adr: Sequence[int] | None = None,
+        static_loads: Sequence[tuple[float, float]] | None = None,
     ) -> None:
         self.data = data
         self.body_ids = [int(b) for b in body_ids]
@@ -140,6 +143,16 @@ class TireForces:
         self._off_dof = self._lo * item
         self._off_x = 9 * first * item
         self._off_u = u_lo * item
+        #: load sensitivity: per car the first ``sensordata`` index of its four support loads
+        #: (front left, front right, rear left, rear right), or -1 for eq. 2 as printed
+        self.load_adr = [-1] * n if load_adr is None else [int(a) for a in load_adr]
+        #: per car the static (flat-ground) normal load of its front and rear axle (N)
+        self.static_loads = [(1.0, 1.0)] * n if static_loads is None else [(float(f), float(r)) for f, r in static_loads]
+        if len(self.load_adr) != n or len(self.static_loads) != n:
+            raise ValueError("one load address and one static load pair per car")
+        if any(a >= 0 and a + 4 > data.sensordata.size for a in self.load_adr):
+            raise ValueError(f"load sensors {self.load_adr} outside sensordata of size {data.sensordata.size}")
+        self._loads = any(a >= 0 for a in self.load_adr)
 
     @property
     def inputs(self) -> list[tuple[float, float]]:
@@ -156,7 +169,10 @@ class TireForces:
         qv = self._dofs.unpack_from(self._buf_v, self._off_dof)
         u = self._read_u.unpack_from(self._buf_u, self._off_u)
         out: list[float] = []
-        for (r, b, k), c, dm in zip(self._rows, self.coeffs, self.delta_max):
+        sd = self.data.sensordata if self._loads else None
+        for j, ((r, b, k), c, dm) in enumerate(zip(self._rows, self.coeffs, self.delta_max)):
+            if sd is not None and self.load_adr[j] >= 0:
+                c = loaded_coeffs(c, sd, self.load_adr[j], self.static_loads[j])
             d, s = u[k], u[k + 1]
             if not (_CTRL_LO <= d <= _CTRL_HI):  # in range (always from the World): one test
                 d = _clamp(d)
@@ -170,6 +186,15 @@ class TireForces:
             fx, fy, mz = body_forces(c, vx, vy, qv[b + 5], d, s * dm)
             out += (fx * exx + fy * eyx, fx * exy + fy * eyy, fx * exz + fy * eyz, 0.0, 0.0, mz)
         self._dofs.pack_into(self._buf_f, self._off_dof, *out)
+
+
+def loaded_coeffs(c: Coeffs, sensordata, adr: int, static: tuple[float, float]) -> Coeffs:  # type: ignore[no-untyped-def]
+    """``c`` with the Pacejka peaks scaled by the axles' loads: ``D_f`` by the front supports'
+    normal force over the static front load, ``D_r`` likewise (the touch sensors of the last
+    physics step: a wheel in the air grips nothing, a compressed one more)."""
+    kf = (float(sensordata[adr]) + float(sensordata[adr + 1])) / static[0]
+    kr = (float(sensordata[adr + 2]) + float(sensordata[adr + 3])) / static[1]
+    return c[:6] + (c[6] * kf,) + c[7:9] + (c[9] * kr,) + c[10:]
 
 
 def _clamp(x: float) -> float:
@@ -202,16 +227,19 @@ class NativeTireForces:
         coeffs: Sequence[Coeffs],
         ctrl_adr: Sequence[int],
         delta_max: Sequence[float],
+        load_adr: Sequence[int] | None = None,
+        static_loads: Sequence[tuple[float, float]] | None = None,
         kind: str = "numba",
     ) -> None:
         if kind == "numba" and not native_tire.AVAILABLE:
             raise ConfigError("the numba tire backend needs numba (pip install numba)")
         #: ``"native"`` (the ahead-of-time library) or ``"numba"`` (compiled in this process)
         self.kind = kind
-        self.reference = TireForces(data, body_ids, dof_adr, coeffs, ctrl_adr, delta_max)
+        self.reference = TireForces(data, body_ids, dof_adr, coeffs, ctrl_adr, delta_max,
+                                    load_adr, static_loads)  # fmt: skip
         r = self.reference
         self.ints, self.prm = native_tire.car_blocks(
-            r.body_ids, r.dof_adr, r.ctrl_adr, r.coeffs, r.delta_max
+            r.body_ids, r.dof_adr, r.ctrl_adr, r.coeffs, r.delta_max, r.load_adr, r.static_loads
         )
 
     # read through to the reference (the same car layout)
@@ -221,6 +249,8 @@ class NativeTireForces:
     ctrl_adr = _forward("ctrl_adr")
     delta_max = _forward("delta_max")
     inputs = _forward("inputs")
+    load_adr = _forward("load_adr")
+    static_loads = _forward("static_loads")
 
     @property
     def coeffs(self) -> list[Coeffs]:

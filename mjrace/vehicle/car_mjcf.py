@@ -106,6 +106,8 @@ class CarNames:
     joint: str
     chassis: str
     supports: list[str] = field(default_factory=list)
+    load_sensors: list[str] = field(default_factory=list)
+    """Touch sensors under the supports (``add_car(load_sensors=True)`` only)."""
     wheels: list[str] = field(default_factory=list)
     lidar_sites: list[str] = field(default_factory=list)
     front_axle: str = ""
@@ -187,9 +189,14 @@ def add_car(
     ground_z: float = 0.0,
     lidar: LidarLayout | None = None,
     look: CarLook | None = None,
+    load_sensors: bool = False,
 ) -> CarNames:
     """Add car ``index`` (elements named ``car{index}_*``) to ``spec`` at ``(x, y, yaw)``, with
-    its two input actuators (:data:`ACTUATORS`, consecutive in ``data.ctrl``)."""
+    its two input actuators (:data:`ACTUATORS`, consecutive in ``data.ctrl``).
+
+    ``load_sensors`` adds a touch sensor under each support (``car{index}_load_{wheel}``, in
+    :data:`WHEELS` order, consecutive in ``sensordata``): the normal force of the road on it,
+    what the load-sensitive tire reads (:class:`~mjrace.vehicle.callback.TireForces`)."""
     lidar = lidar or LidarLayout()
     look = look or CarLook()
     p = params
@@ -243,6 +250,17 @@ def add_car(
             group=col.GROUP_HIDDEN, rgba=[0.2, 0.9, 0.2, 0.3], density=0.0,
         )  # fmt: skip
         names.supports.append(sname)
+        if load_sensors:
+            # a small sphere at the bottom of the support: the contact point with the road is
+            # there (walls touch the chassis higher up)
+            site = body.add_site(name=f"{pre}_load_{tag}_site", pos=[pos[0], pos[1], pos[2] - p.wheel_radius],
+                                 size=[0.5 * p.wheel_radius, 0, 0], group=col.GROUP_HIDDEN)  # fmt: skip
+            del site
+            sensor = spec.add_sensor(name=f"{pre}_load_{tag}")
+            sensor.type = mujoco.mjtSensor.mjSENS_TOUCH
+            sensor.objtype = mujoco.mjtObj.mjOBJ_SITE
+            sensor.objname = f"{pre}_load_{tag}_site"
+            names.load_sensors.append(f"{pre}_load_{tag}")
     axle_z = -p.cg_height + p.wheel_radius
     names.front_axle = f"{pre}_front_axle"
     names.rear_axle = f"{pre}_rear_axle"

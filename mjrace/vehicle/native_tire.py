@@ -54,12 +54,15 @@ _CONTROL, _HEAD, _FALLBACK = "mjrace_tire_control", "mjrace_tire_head", "mjrace_
 BUILD_TIMEOUT_S = 300.0
 
 #: Columns of a table row: data address, addresses of xmat, qvel, ctrl, qfrc_applied, number
-#: of cars, addresses of the per-car int block and of the per-car float block.
-ROW = 8
-#: Per-car int block columns: start of the body's 9 xmat entries, first dof, first control.
-CAR_INTS = 3
-#: Per-car float block columns: the coefficient tuple of :func:`body_forces`, then delta_max.
-CAR_FLOATS = len(COEFF_NAMES) + 1
+#: of cars, addresses of the per-car int block and of the per-car float block, address of
+#: sensordata.
+ROW = 9
+#: Per-car int block columns: start of the body's 9 xmat entries, first dof, first control,
+#: first of the four support loads in sensordata (-1: no load sensitivity).
+CAR_INTS = 4
+#: Per-car float block columns: the coefficient tuple of :func:`body_forces`, then delta_max
+#: and the static front and rear axle loads.
+CAR_FLOATS = len(COEFF_NAMES) + 3
 #: Initial number of table rows (the table doubles when full).
 INITIAL_CAPACITY = 16
 
@@ -129,6 +132,7 @@ class NativeTable:
         self.table[n] = (
             addr, data.xmat.ctypes.data, data.qvel.ctypes.data, data.ctrl.ctypes.data,
             data.qfrc_applied.ctypes.data, ints.shape[0], ints.ctypes.data, prm.ctypes.data,
+            data.sensordata.ctypes.data,
         )  # fmt: skip
         self._rows[addr] = (ints, prm, owner)
         self.head[0] = n + 1
@@ -146,12 +150,17 @@ class NativeTable:
 
 
 def car_blocks(xmat_rows: list[int], dof_adr: list[int], ctrl_adr: list[int],
-               coeffs: list[tuple[float, ...]], delta_max: list[float]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+               coeffs: list[tuple[float, ...]], delta_max: list[float],
+               load_adr: list[int] | None = None,
+               static_loads: list[tuple[float, float]] | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The per-car int and float blocks of one table entry."""
-    ints = np.array([(9 * b, a, u) for b, a, u in zip(xmat_rows, dof_adr, ctrl_adr)],
+    n = len(xmat_rows)
+    loads = [-1] * n if load_adr is None else load_adr
+    ints = np.array([(9 * b, a, u, ld) for b, a, u, ld in zip(xmat_rows, dof_adr, ctrl_adr, loads)],
                     dtype=np.int64).reshape(-1, CAR_INTS)  # fmt: skip
     prm = np.zeros((len(ints), CAR_FLOATS))
     set_coeffs(prm, coeffs, delta_max)
+    prm[:, _N_COEFFS + 1 :] = [(1.0, 1.0)] * n if static_loads is None else static_loads
     return ints, prm
 
 
