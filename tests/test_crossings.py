@@ -146,3 +146,41 @@ def test_the_bridge_has_a_deck_and_pillars_beside_the_road_below(tmp_path):
         bottoms.append(z - g.size[2])
     # all from the ground plane, the tallest up to the deck over the lower road
     assert np.ptp(bottoms) < 1e-9 and max(tops) > float(tr.elevation(s_low)) + 2.0
+
+
+def test_a_car_on_the_lower_road_passes_under_everything_of_the_upper_one(tmp_path):
+    """Every geom above the lower road's window at the crossing (the upper road's walls, the
+    deck) leaves a formula car's height and half a metre free over the lower road; nothing the
+    car could hit hangs into its way."""
+    import mujoco
+
+    from mjrace import World
+    from mjrace.vehicle import load_car
+
+    tr = read_tum(_figure_eight(tmp_path / "eight.csv"))
+    (c,) = find_crossings(tr)
+    s_low, win = (c.s_a, c.window_a) if c.separation_m > 0 else (c.s_b, c.window_b)
+    car = load_car("formula")
+    with World(tr, ["formula"]) as w:
+        m, d = w.model, w.data
+        s = np.linspace(win[0], win[1], 40)
+        lower = tr.surface_frames(s, np.zeros_like(s))[0]
+        z_road = float(np.max(lower[:, 2]))
+        over = 0
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        for g in range(m.ngeom):
+            name = m.geom(g).name
+            solid = m.geom_contype[g] or m.geom_conaffinity[g] or name.startswith("bridge_")
+            if m.geom_bodyid[g] != 0 or m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE or not solid:
+                continue  # the cars, the ground, and the visual ribbons drawn on the roads
+            # the geom's bounding box in the world: its local AABB's corners, rotated and moved
+            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+            pts = d.geom_xpos[g] + (centre + corners * half) @ d.geom_xmat[g].reshape(3, 3).T
+            reach = float(tr.width_left(s_low))  # the lower road's half width around its centre
+            lo_xy, hi_xy = pts[:, :2].min(axis=0) - reach, pts[:, :2].max(axis=0) + reach
+            above = np.all((lower[:, :2] >= lo_xy) & (lower[:, :2] <= hi_xy), axis=1).any()
+            if not above or pts[:, 2].max() < z_road + 1.0:
+                continue  # beside the lower road, or part of it
+            over += 1
+            assert pts[:, 2].min() > z_road + car.height + 0.5, name
+        assert over > 20  # the upper road's walls and deck are there
