@@ -106,3 +106,18 @@ def test_rear_slip_guard_caps_the_throttle_when_the_rear_slides(setup):
     off = PurePursuitAgent(rear_slip_guard=0.0)
     off.reset(AgentContext(track=track, car=world.cars[0], raceline=raceline, n_cars=1), seed=0)
     assert off.act(AgentObservation(states=sliding))[0] > 0.5
+
+
+def test_the_aim_point_keeps_a_margin_from_the_boundaries(setup):
+    track, world, raceline = setup
+    agent = PurePursuitAgent()
+    agent.reset(AgentContext(track=track, car=world.cars[0], raceline=raceline, n_cars=1), seed=0)
+    keep = 0.5 * world.cars[0].width + agent.config.aim_margin_m
+    for s in (5.0, 17.0, 33.0):
+        wl, wr = track.widths_at(s)
+        for e, expected in ((wl - 0.05, wl - keep), (-wr + 0.05, -wr + keep), (0.3, 0.3)):
+            p = agent._inside(track.to_cartesian(s, e))
+            s1, e1 = track.project_near(float(p[0]), float(p[1]), s)
+            assert e1 == pytest.approx(expected, abs=1e-6) and s1 == pytest.approx(s, abs=1e-6)
+    with pytest.raises(ConfigError, match="aim_margin_m"):
+        PurePursuitConfig(aim_margin_m=-0.1)

@@ -58,6 +58,12 @@ class PurePursuitConfig:
         rear_slip_brake: the brake the guard asks for at the rear's peak slip.
         merge: the path from the start grid onto the racing line
             (:class:`~mjrace.control.grid_merge.GridMerge`, as the LQR's).
+        aim_margin_m: the look-ahead point on the racing line is moved inwards where it comes
+            closer than the car's half width plus this to a boundary. The line keeps only
+            half its width (the car's plus a small margin) from the boundary, enough for the
+            LQR, which tracks it within centimetres; pure pursuit swings some tens of
+            centimetres about it and touched the wall wherever the line ran along one (a
+            generated track's first straight: 49 wall contacts, time limit).
     """
 
     lookahead_gain: float = 0.12
@@ -74,8 +80,11 @@ class PurePursuitConfig:
     rear_slip_guard: float = 0.85
     rear_slip_brake: float = 0.5
     merge: GridMergeConfig = field(default_factory=GridMergeConfig)
+    aim_margin_m: float = 0.4
 
     def __post_init__(self) -> None:
+        if self.aim_margin_m < 0:
+            raise ConfigError(f"PurePursuitConfig.aim_margin_m must be >= 0, got {self.aim_margin_m}")
         if self.slip_limit < 0:
             raise ConfigError(f"PurePursuitConfig.slip_limit must be >= 0, got {self.slip_limit}")
         if not 0 < self.lookahead_min <= self.lookahead_max:
@@ -117,6 +126,7 @@ class PurePursuitAgent:
         self._slip = FrontSlipLimit(self.car, c.slip_limit, c.slip_limit_min_speed)
         self._rear = RearSlipGuard(self.car, c.rear_slip_guard, c.rear_slip_brake, c.slip_limit_min_speed)
         self._merge = GridMerge(c.merge)
+        self._aim_hint: float | None = None
 
     def act(self, observation: AgentObservation) -> np.ndarray:
         if self.ref is None:
@@ -152,7 +162,7 @@ class PurePursuitAgent:
         if path is not None:
             p = self.ref.track.to_cartesian(err.s + ld, path.at(err.s + ld)[0])
         elif lane is None:
-            p = self.ref.path.xy(err.s + ld)
+            p = self._inside(self.ref.path.xy(err.s + ld))
         else:
             p = self.ref.track.to_cartesian(err.s + ld, lane)
         dx, dy = float(p[0]) - x, float(p[1]) - y
@@ -164,3 +174,22 @@ class PurePursuitAgent:
         v_ref = max(err.v_ref * scfg.speed_factor, scfg.min_speed)
         throttle = self._rear.cap(self.speed.throttle(vx, v_ref), vx, float(st[4]), float(st[5]))
         return clip_action([throttle, delta / float(self.car.delta_max)])
+
+    def _inside(self, p: np.ndarray) -> np.ndarray:
+        """The look-ahead point ``p`` on the racing line, moved along the road's normal to at
+        least the car's half width plus ``aim_margin_m`` inside both boundaries."""
+        track = self.ref.track
+        s = e = math.nan
+        if self._aim_hint is not None:
+            s, e = track.project_near(float(p[0]), float(p[1]), self._aim_hint)
+        back = track.to_cartesian(s, e) if math.isfinite(s) else None
+        if back is None or math.hypot(float(back[0] - p[0]), float(back[1] - p[1])) > 1e-3:
+            s_arr, e_arr = track.to_frenet(np.asarray(p, dtype=float)[None, :])  # no hint, or a stale one
+            s, e = float(np.ravel(s_arr)[0]), float(np.ravel(e_arr)[0])
+        self._aim_hint = s
+        keep = 0.5 * float(self.car.width) + self.config.aim_margin_m
+        wl, wr = track.widths_at(s)
+        hi, lo = wl - keep, -wr + keep
+        if lo <= e <= hi or lo > hi:
+            return p
+        return track.to_cartesian(s, min(max(e, lo), hi))
