@@ -178,6 +178,7 @@ class PurePursuitAgent:
     def _inside(self, p: np.ndarray) -> np.ndarray:
         """The look-ahead point ``p`` on the racing line, moved along the road's normal to at
         least the car's half width plus ``aim_margin_m`` inside both boundaries."""
+        assert self.ref is not None  # act() checked
         track = self.ref.track
         s = e = math.nan
         if self._aim_hint is not None:

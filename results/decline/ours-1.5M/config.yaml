@@ -39,6 +39,7 @@ ppo:
   max_grad_norm: 0.5
   log_std_init: -0.7
   learning_rate_final_frac: 1.0
+  target_kl: 0.0
 network:
   layers: 8
   units: 128
