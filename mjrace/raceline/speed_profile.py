@@ -72,14 +72,19 @@ class Terrain:
     def reversed(self) -> Terrain:
         return self.take(np.arange(len(self.grade))[::-1])
 
-    def lateral_demand(self, v: np.ndarray | float, kappa: np.ndarray | float, i=slice(None)):  # type: ignore[no-untyped-def]
-        """In-plane lateral acceleration the tires must give at speed ``v``."""
-        return v * v * kappa * np.cos(self.bank[i]) + GRAVITY * np.cos(self.grade[i]) * np.sin(self.bank[i])
+    @property
+    def lateral_gravity(self) -> np.ndarray:
+        """The in-plane lateral part of gravity, ``g cos(theta) sin(phi)``, at each point."""
+        return GRAVITY * np.cos(self.grade) * np.sin(self.bank)
 
-    def load(self, v: np.ndarray | float, kappa: np.ndarray | float, i=slice(None)):  # type: ignore[no-untyped-def]
+    def lateral_demand(self, v: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+        """In-plane lateral acceleration the tires must give at speed ``v``."""
+        return v * v * kappa * np.cos(self.bank) + self.lateral_gravity
+
+    def load(self, v: np.ndarray, kappa: np.ndarray) -> np.ndarray:
         """Normal acceleration with which the road holds the car at speed ``v``."""
-        return (GRAVITY * np.cos(self.grade[i]) * np.cos(self.bank[i])
-                - v * v * kappa * np.sin(self.bank[i]) + v * v * self.kappa_v[i])  # fmt: skip
+        return (GRAVITY * np.cos(self.grade) * np.cos(self.bank)
+                - v * v * kappa * np.sin(self.bank) + v * v * self.kappa_v)  # fmt: skip
 
 
 def lateral_speed_limit(
@@ -124,7 +129,7 @@ def _pass(v_cap: np.ndarray, kappa: np.ndarray, ds: np.ndarray, ggv: GGV, accel:
     n = len(v_cap)
     v = float(v_cap[0])
     if terrain is not None:
-        lat_g = (GRAVITY * np.cos(terrain.grade) * np.sin(terrain.bank)).tolist()
+        lat_g = terrain.lateral_gravity.tolist()
         cos_b = np.cos(terrain.bank).tolist()
         # gravity along the path: it slows a car that climbs and speeds one that descends; in
         # the braking pass (reversed arrays, still driven forwards) it helps the brakes uphill
