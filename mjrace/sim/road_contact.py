@@ -67,9 +67,9 @@ def uses_planes(mode: str, track: Track | None) -> bool:
     return mode in ("auto", "planes")
 
 
-def plane_names(car_prefix: str, wheel: str) -> tuple[str, str]:
-    """Body and geom name of the plane under one support."""
-    return f"{car_prefix}_road_{wheel}", f"{car_prefix}_road_{wheel}_plane"
+def plane_body(car_prefix: str, wheel: str) -> str:
+    """Name of the mocap body of the plane under one support (its geom: ``<body>_plane``)."""
+    return f"{car_prefix}_road_{wheel}"
 
 
 def add_planes(

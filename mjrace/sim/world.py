@@ -242,7 +242,7 @@ class World:
                                            load_sensors=self.options.load_sensitivity))  # fmt: skip
         if self._planes:
             for names in self._car_names:
-                bodies = [rc.plane_names(names.body, w)[0] for w in WHEELS]
+                bodies = [rc.plane_body(names.body, w) for w in WHEELS]
                 rc.add_planes(spec, names.supports, bodies, self.look.support_solref,
                               self.options.road, col.GROUP_HIDDEN)  # fmt: skip
         return spec
@@ -304,7 +304,7 @@ class World:
         self._road: rc.RoadContact | None = None
         if self._planes:
             sup = [[gid(g) for g in n.supports] for n in names]
-            bodies = [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, rc.plane_names(n.body, w)[0])
+            bodies = [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, rc.plane_body(n.body, w))
                        for w in WHEELS] for n in names]  # fmt: skip
             self._road = rc.RoadContact(self.track, m, np.array(sup), np.array(bodies), self._dadr,
                                         self.control_dt, self.options.road)  # fmt: skip
