@@ -153,6 +153,21 @@ class GridMerge:
             self._start(ref, car, float(s), d_now, float(states[index][3]), float(states[index][2]))
         return self.path, None
 
+    def rejoin(self, ref, car, state) -> OffsetPath | None:
+        """Start a merge path onto the racing line from where the car is now (``state``:
+        ``x, y, yaw, vx, ...``), leaving along its heading at its speed: the way back to the line
+        once :class:`~mjrace.control.side_by_side.SideBySide` lets go of a car it held beside a
+        rival. ``None`` (and nothing started) when the car is on the line or the race has none."""
+        self.cancel()
+        if ref.raceline is None:
+            return None
+        s, e = ref.project_center(np.asarray(state[:2], dtype=float), float(state[2]))
+        d_now = float(e) - float(ref.raceline.offset_at(s))
+        if abs(d_now) < self.config.min_offset_m:
+            return None
+        self._start(ref, car, float(s), d_now, float(state[3]), float(state[2]))
+        return self.path
+
     def follow(self, ref, car, observation) -> tuple[OffsetPath | None, float | None]:
         """``(path, hold)`` for a tracker's control step: a planner's path in ``observation``
         (an :class:`~mjrace.control.agent.AgentObservation`) ends the merge and is followed;

@@ -33,6 +33,7 @@ from mjrace.control.agent import AgentContext, AgentObservation, clip_action
 from mjrace.control.grid_merge import GridMerge, GridMergeConfig
 from mjrace.control.recovery import Recovery, RecoveryConfig
 from mjrace.control.reference import FallbackSpeedConfig, ReferenceErrors, ReferencePath
+from mjrace.control.side_by_side import LaneRequest, SideBySide, SideBySideConfig
 from mjrace.control.speed_control import (
     CarFollowing,
     FrontSlipLimit,
@@ -70,6 +71,11 @@ class LQRConfig:
             (:class:`~mjrace.control.grid_merge.GridMerge`): from a standstill the LQR turns to
             full lock towards a line metres away, reaches it at 70 degrees and overshoots into
             the wall beyond it.
+        side_by_side: leaving room for a rival alongside
+            (:class:`~mjrace.control.side_by_side.SideBySide`): the reference (racing line,
+            plan path or grid merge) is not followed into a rival that overlaps the car along
+            the track; the car holds a lane beside it and, with the rival ahead, falls in
+            behind it.
         speed: the longitudinal PI loop.
         fallback_speed: speed profile used without a racing line.
         recovery: the reverse manoeuvre that frees the car after a crash.
@@ -92,6 +98,10 @@ class LQRConfig:
             are not followed.
         follow_lateral_widths: a car ahead is in the own lane when its lateral offset in the own
             body frame is within this many car widths.
+        follow_brake_fraction: behind a slower car the speed request is never more than the
+            speed from which braking at this fraction of the rear tire's peak force over the
+            mass ``D_r / m`` (the car brakes on its rear wheels) comes down to the leader's
+            speed by the desired gap.
     """
 
     q_e1: float = 1.0
@@ -106,6 +116,7 @@ class LQRConfig:
     lane_rate: float = 3.0
     lane_slope_length_m: float = 2.0
     merge: GridMergeConfig = field(default_factory=GridMergeConfig)
+    side_by_side: SideBySideConfig = field(default_factory=SideBySideConfig)
     speed: SpeedControllerConfig = field(default_factory=SpeedControllerConfig)
     fallback_speed: FallbackSpeedConfig = field(default_factory=FallbackSpeedConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
@@ -118,6 +129,7 @@ class LQRConfig:
     follow_min_gap_lengths: float = 1.2
     follow_range_lengths: float = 6.0
     follow_lateral_widths: float = 1.2
+    follow_brake_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
@@ -125,7 +137,8 @@ class LQRConfig:
                 raise ConfigError(f"LQRConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.slip_limit < 0:
             raise ConfigError(f"LQRConfig.slip_limit must be >= 0, got {self.slip_limit}")
-        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate", "lane_slope_length_m"):
+        for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate", "lane_slope_length_m",
+                     "follow_brake_fraction"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"LQRConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -220,6 +233,7 @@ class LQRAgent:
         self.ref: ReferencePath | None = None
         self._gains: GainSchedule | None = None
         self._lane: float | None = None
+        self._side: SideBySide | None = None
         self.last_errors: ReferenceErrors | None = None
 
     def reset(self, context: AgentContext, seed: int | None = None) -> None:
@@ -235,12 +249,14 @@ class LQRAgent:
                                    self.config.slip_limit_min_speed, self.config.tire_t_s)
         c = self.config
         self._follow = CarFollowing(car, c.follow_time_headway_s, c.follow_gap_lengths,
-                                    c.follow_min_gap_lengths, c.follow_range_lengths, c.follow_lateral_widths)
+                                    c.follow_min_gap_lengths, c.follow_range_lengths, c.follow_lateral_widths,
+                                    c.follow_brake_fraction * float(car.D_r) / float(car.m))
         self._r_min = float(car.turning_radius)
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
         self._lane = None
         self._merge = GridMerge(self.config.merge)
+        self._side = SideBySide(car, self.config.side_by_side, self.dt)
 
     def _lane_ref(self, target, state) -> tuple[float | None, float | None]:
         """The lane offset to track (``None``: the racing line) and the speed request.
@@ -274,6 +290,48 @@ class LQRAgent:
         self._lane += min(max(e_line - self._lane, -step), step)
         return self._lane, v_out
 
+    def _reference_offsets(self, path, target):
+        """The followed reference's centerline offsets at centerline arc lengths (a function of
+        an array): the plan path, the lane of ``target``, or the racing line (the centerline
+        without one)."""
+        assert self.ref is not None
+        if path is not None:
+            return path.offsets
+        if target is not None and math.isfinite(float(target[0])):
+            e_lane = float(target[0])
+            return lambda s: np.full(np.shape(s), e_lane)
+        if self.ref.raceline is not None:
+            return self.ref.raceline.offset_at
+        return np.zeros_like
+
+    def _reference_speed(self, state, path, preview_s: float, samples: int) -> float:
+        """The slowest speed of the followed reference's own profile over the braking preview
+        from where the car is: the plan path's, or the racing line's (the centerline's
+        fallback profile without one)."""
+        assert self.ref is not None
+        xy = np.asarray(state[:2], dtype=float)
+        if path is not None:
+            s_c, _ = self.ref.project_center(xy, float(state[2]))
+            return float(path.speed_ahead(float(s_c), preview_s, samples))
+        s_p, _ = self.ref.project_path(xy, float(state[2]))
+        return self.ref.min_speed_ahead(float(s_p), preview_s, samples)
+
+    def _side_by_side(self, observation: AgentObservation, path, target) -> LaneRequest | None:
+        """The side-by-side guard's lane for this step (``None``: follow ``path`` / ``target``)."""
+        assert self.ref is not None and self._side is not None
+        if not self._side.config.enabled or (len(observation.states) < 2 and not self._side.active):
+            return None
+        st = observation.ego
+        s_c, e_c = self.ref.project_center(np.asarray(st[:2], dtype=float), float(st[2]))
+        psi_c = float(self.ref.track.heading_curvature_at(s_c)[0])
+        rel = float(st[2]) - psi_c
+        e_rate = float(st[3]) * math.sin(rel) + float(st[4]) * math.cos(rel)
+        request = self._side.step(self.ref.track, observation.states, observation.index, observation.time,
+                                  float(s_c), float(e_c), e_rate, self._reference_offsets(path, target))
+        if request is not None and request.hold is not None and observation.path is None:
+            self._merge.cancel()  # the grid merge: once beside a rival, back to the line from here
+        return request
+
     def act(self, observation: AgentObservation) -> np.ndarray:
         if self.ref is None or self._gains is None:
             raise ConfigError("LQRAgent.act called before reset")
@@ -282,16 +340,38 @@ class LQRAgent:
         scfg = self.config.speed
         target = observation.target
         path, hold = self._merge.follow(self.ref, self.car, observation)
-        if hold is not None:  # a rival alongside: hold the lane (lane mode) for now
-            target = np.array([hold, math.nan if target is None else float(target[1])])
-        if path is not None:  # a plan path (or the grid merge): its own lateral reference
+        if hold is not None:  # a rival alongside: hold the lane (lane mode) for now, at the
+            # lane's own speed profile (the racing line's, taken across, braked late and spun)
+            v_req = math.nan if target is None else float(target[1])
+            target = np.array([hold, v_req if math.isfinite(v_req) else float(self.car.v_max)])
+        side = self._side_by_side(observation, path, target)
+        on_line = observation.path is None and (target is None or not math.isfinite(float(target[0])))
+        if side is not None and side.hold is None and on_line:
+            # let go beside the racing line: back onto it along a merge path, whose speed
+            # profile knows its bends (a lane pursuing the line at the line's speed slid wide)
+            assert self._side is not None
+            self._side.release()
+            side, path = None, self._merge.rejoin(self.ref, self.car, st)
+        lane_rate = 0.0
+        lane: float | None
+        v_target: float | None
+        if side is not None:  # the guard's lane beside a rival (or on its way back)
+            lane, lane_rate = side.lane, side.rate
+            v_req = math.nan if target is None else float(target[1])
+            # a finite speed request: the lane's own curvature limits it (ReferencePath.errors),
+            # and so does the reference it goes back to (a hold beside an S-bend of the racing
+            # line left the car 50 % too fast for it on release)
+            v_target = min(v_req if math.isfinite(v_req) else math.inf, side.v_cap, float(self.car.v_max),
+                           self._reference_speed(st, path, max(vx, 0.0) * scfg.preview_time, scfg.preview_samples))
+            path, self._lane = None, None
+        elif path is not None:  # a plan path (or the grid merge): its own lateral reference
             lane, v_target = None, None if target is None or not math.isfinite(float(target[1])) else float(target[1])
             self._lane = None
         else:
             lane, v_target = self._lane_ref(target, st)
         err = self.ref.errors(
             st, lane_offset=lane, v_target=v_target, preview_s=max(vx, 0.0) * scfg.preview_time,
-            preview_samples=scfg.preview_samples, path=path,
+            preview_samples=scfg.preview_samples, path=path, lane_rate=lane_rate,
         )
         self.last_errors = err
         backing = self.recovery.action(observation.time, vx, err.e2)

@@ -123,6 +123,15 @@ class OffsetPath:
         n = len(arr)
         return float(arr[i % n] * (1.0 - f) + arr[(i + 1) % n] * f)
 
+    def offsets(self, s: np.ndarray) -> np.ndarray:
+        """The path's centerline offsets at the centerline arc lengths ``s`` (an array; the
+        same interpolation as :meth:`at`)."""
+        x = np.mod(np.asarray(s, dtype=float), self.track.length) * self._inv
+        i = np.floor(x).astype(int)
+        f = x - i
+        n = len(self.e)
+        return self.e[i % n] * (1.0 - f) + self.e[(i + 1) % n] * f
+
     def at(self, s: float) -> tuple[float, float, float]:
         """``(e_ref, psi_ref, kappa_path)`` at centerline arc length ``s``: the path's offset,
         heading (radians, world frame) and curvature."""

@@ -288,6 +288,7 @@ class ReferencePath:
         preview_s: float = 0.0,
         preview_samples: int = 1,
         path=None,
+        lane_rate: float = 0.0,
     ) -> ReferenceErrors:
         """Frenet errors of ``state`` to the racing line, or to the lane ``lane_offset``.
 
@@ -301,6 +302,9 @@ class ReferencePath:
             preview_samples: number of samples in that window.
             path: an :class:`~mjrace.control.offset_path.OffsetPath` to follow instead (its own
                 speed profile, capped by ``v_target``).
+            lane_rate: the lane's sideways speed (m/s, positive left): its heading is the
+                centerline's turned by ``atan(lane_rate / vx)``, so that the heading error is to
+                the moving lane.
         """
         x, y, yaw, vx, vy, om = (float(v) for v in state[:6])
         xy = np.array([x, y])
@@ -316,6 +320,8 @@ class ReferencePath:
             ref = self.track
             e1 = e - float(lane_offset)
         psi_ref, kappa_c = ref.heading_curvature_at(s)
+        lane_angle = math.atan2(lane_rate, max(vx, 1.0)) if lane_rate else 0.0
+        psi_ref += lane_angle
         if lane_offset is not None:
             # Curvature of the offset curve at lateral offset e_t: kappa / (1 - kappa e_t).
             kappa = kappa_c / max(1.0 - kappa_c * float(lane_offset), 1e-3)
@@ -324,6 +330,8 @@ class ReferencePath:
         e2 = wrap_angle(yaw - psi_ref)
         c, sn = math.cos(e2), math.sin(e2)
         e1_dot = vx * sn + vy * c
+        if lane_angle:  # the speed along the centerline, from the heading to it
+            c, sn = math.cos(e2 + lane_angle), math.sin(e2 + lane_angle)
         s_dot = (vx * c - vy * sn) / max(1.0 - kappa_c * e, 1e-3)
         e2_dot = om - kappa_c * s_dot
         if v_target is not None:

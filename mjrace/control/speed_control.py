@@ -141,17 +141,23 @@ class CarFollowing:
 
     A tracker that only follows its reference drives into a car on it. Another car counts as
     ahead when it is in front within ``range_lengths`` car lengths plus ``time_headway_s`` of
-    the own speed, and overlaps the own lane: its lateral offset in the own body frame is within
-    ``lateral_widths`` car widths. The speed request then falls linearly from the leader's own
-    forward speed at the desired gap (``gap_lengths`` car lengths plus ``time_headway_s`` of
-    speed) to 0 at ``min_gap_lengths`` car lengths, measured between the cars' centres.
+    the own speed plus the distance it takes to brake to the leader's speed, and overlaps the
+    own lane: its lateral offset in the own body frame is within ``lateral_widths`` car widths.
+    The speed request then falls linearly from the leader's own forward speed at the desired
+    gap (``gap_lengths`` car lengths plus ``time_headway_s`` of speed) to 0 at
+    ``min_gap_lengths`` car lengths, measured between the cars' centres, and is never more than
+    the speed from which braking at ``brake_decel`` comes down to the leader's speed before the
+    desired gap: a car closing at 7 m/s from 6 m back, with the rear tires alone to brake on,
+    only began to brake inside the linear band and hit the leader.
     ``time_headway_s <= 0`` disables it.
     """
 
     def __init__(self, car, time_headway_s: float, gap_lengths: float, min_gap_lengths: float,
-                 range_lengths: float, lateral_widths: float) -> None:
+                 range_lengths: float, lateral_widths: float, brake_decel: float = math.inf) -> None:
         if min_gap_lengths >= gap_lengths:
             raise ConfigError(f"car following: min_gap_lengths ({min_gap_lengths}) must be below gap_lengths ({gap_lengths})")
+        if not brake_decel > 0:
+            raise ConfigError(f"car following: brake_decel must be > 0, got {brake_decel}")
         length, width = float(car.length), float(car.width)
         self.enabled = time_headway_s > 0
         self.headway = float(time_headway_s)
@@ -159,12 +165,37 @@ class CarFollowing:
         self.min_gap = min_gap_lengths * length
         self.range = range_lengths * length
         self.lateral = lateral_widths * width
+        self.brake = float(brake_decel)
 
     def cap(self, v_ref: float, states, index: int) -> float:
         """``v_ref`` capped behind the nearest car ahead in the own lane (``states``: every car's
         ``x, y, yaw, vx, vy, omega``)."""
         if not self.enabled or len(states) < 2:
             return v_ref
+        x, y, yaw, vx = (float(v) for v in states[index][:4])
+        c, s = math.cos(yaw), math.sin(yaw)
+        v_own = max(vx, 0.0)
+        reach = self.range + self.headway * v_own
+        if math.isfinite(self.brake):
+            reach += v_own * v_own / (2.0 * self.brake)
+        for j, other in enumerate(states):
+            if j == index:
+                continue
+            dx, dy = float(other[0]) - x, float(other[1]) - y
+            ahead, side = c * dx + s * dy, -s * dx + c * dy
+            if ahead <= 0.0 or ahead > reach or abs(side) > self.lateral:
+                continue
+            # the leader's speed along the own heading
+            yaw_j, vx_j, vy_j = float(other[2]), float(other[3]), float(other[4])
+            v_lead = max(vx_j * math.cos(yaw_j - yaw) - vy_j * math.sin(yaw_j - yaw), 0.0)
+            want = self.gap + self.headway * v_lead
+            if math.isfinite(self.brake):  # brake down to the leader's speed by the desired gap
+                v_ref = min(v_ref, math.sqrt(v_lead * v_lead + 2.0 * self.brake * max(ahead - want, 0.0)))
+            if ahead >= want:
+                continue
+            frac = max(0.0, (ahead - self.min_gap) / max(want - self.min_gap, 1e-6))
+            v_ref = min(v_ref, v_lead * frac)
+        return v_ref
         x, y, yaw, vx = (float(v) for v in states[index][:4])
         c, s = math.cos(yaw), math.sin(yaw)
         v_own = max(vx, 0.0)

@@ -143,7 +143,8 @@ def _event_points(trace: RaceTrace, car: int) -> dict[str, list[tuple[float, flo
             out[e.kind].append((e.time, e.x, e.y))
         elif e.kind == "overtake" and e.other == car:
             k = _index_at(trace, e.time)
-            out["overtaken"].append((e.time, *trace.xy[k, car]))
+            x, y = (float(v) for v in trace.xy[k, car])
+            out["overtaken"].append((e.time, x, y))
     return out
 
 
