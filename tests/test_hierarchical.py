@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -220,8 +222,8 @@ def test_recovery_reverses_when_stuck_then_hands_back(heading_error, steer):
     cfg = RecoveryConfig()
     rec = Recovery(cfg)
     dt = 0.02
-    # Still for 4 s: one reverse manoeuvre starts stuck_time_s after the grace period.
-    acts = _run(rec, np.zeros(200), heading_error=heading_error)
+    # Still for 6 s: one reverse manoeuvre starts stuck_time_s after the grace period.
+    acts = _run(rec, np.zeros(300), heading_error=heading_error)
     on = [k for k, a in enumerate(acts) if a is not None]
     t_on = on[0] * dt
     assert t_on == pytest.approx(cfg.grace_s + cfg.stuck_time_s, abs=2 * dt)
@@ -229,9 +231,27 @@ def test_recovery_reverses_when_stuck_then_hands_back(heading_error, steer):
     first = [k for k in on if k * dt < t_on + cfg.reverse_time_s]
     assert len(first) == pytest.approx(cfg.reverse_time_s / dt, abs=1)
     assert first == list(range(on[0], on[0] + len(first)))  # one unbroken manoeuvre
-    # Still stuck after it: it tries again, after another stuck_time_s.
-    assert rec.count == 2 and on[len(first)] * dt == pytest.approx(
-        t_on + cfg.reverse_time_s + cfg.stuck_time_s, abs=2 * dt)
+    # Still stuck after it, never having driven forwards: the rear is against something, so
+    # the next try, after another stuck_time_s, goes forwards at the opposite lock ...
+    k2 = on[len(first)]
+    assert k2 * dt == pytest.approx(t_on + cfg.reverse_time_s + cfg.stuck_time_s, abs=2 * dt)
+    assert acts[k2] == (cfg.forward_throttle, -steer)
+    second = [k for k in on if k2 <= k < k2 + round(cfg.forward_time_s / dt)]
+    assert all(acts[k] == (cfg.forward_throttle, -steer) for k in second)
+    # ... and the one after that reverses again
+    k3 = next(k for k in on if k >= k2 + round(cfg.forward_time_s / dt))
+    assert acts[k3] == (cfg.reverse_throttle, steer) and rec.count == 3
+    # with forward_after_reverse off every try reverses
+    rec = Recovery(dataclasses.replace(cfg, forward_after_reverse=False))
+    assert {a for a in _run(rec, np.zeros(300), heading_error=heading_error) if a is not None} == {
+        (cfg.reverse_throttle, steer)}
+    # a car that drove forwards between two tries reverses both times
+    rec = Recovery(cfg)
+    n_stuck = int((cfg.grace_s + cfg.stuck_time_s) / dt) + 2
+    n_rev = int(cfg.reverse_time_s / dt)
+    speeds = np.r_[np.zeros(n_stuck), np.full(n_rev, -1.0), np.full(20, 3.0), np.zeros(60)]
+    tries = [a for a in _run(rec, speeds, heading_error=heading_error) if a is not None]
+    assert rec.count == 2 and set(tries) == {(cfg.reverse_throttle, steer)}
 
     # Free after one manoeuvre: the controller drives again.
     rec = Recovery(cfg)

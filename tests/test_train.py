@@ -432,6 +432,39 @@ def test_policy_agent_backs_out_when_stuck_unless_disabled(enabled: bool) -> Non
     core.close()
 
 
+@pytest.mark.parametrize("forward", [True, False])
+def test_a_policy_reversing_into_a_wall_is_driven_off_it(forward: bool) -> None:
+    """A policy that only reverses at full lock (actor -> (-1, 1)) backs into a wall and sits
+    there: reverse manoeuvres only push it back in, and the race ends it as stuck. With
+    ``forward_after_reverse`` the second manoeuvre drives it off forwards, and it is not stuck."""
+    from mjrace.agents.policy import POLICY_DIR, PolicyAgent, read_policy_file
+    from mjrace.control.agent import AgentContext, AgentObservation
+    from mjrace.control.recovery import RecoveryConfig
+    from mjrace.task.config import make_config
+    from mjrace.task.core import RaceCore
+
+    meta, _ = read_policy_file(POLICY_DIR / "e2e.zip")
+    rc = RecoveryConfig(forward_after_reverse=forward)
+    agent = PolicyAgent(lambda obs: np.array([-1.0, 1.0]), meta, name="backwards", recovery=rc)
+    core = RaceCore(make_config(None, track="test-1", n_cars=1))
+    core.reset(seed=0)
+    agent.reset(AgentContext(track=core.track, car=core.car, index=0, raceline=core.raceline,
+                             extras={"core": core}))
+    throttle, vx = [], []
+    while core.race.time < 10.0 and not core.race.finished:
+        a = agent.act(AgentObservation(states=core.world.car_states(), index=0, time=core.race.time))
+        throttle.append(a[0])
+        core.step(a[None])
+        vx.append(core.world.car_states()[0][3])
+    end = core.race.records[0].end_reason
+    core.close()
+    assert core.race.records[0].wall_collisions > 0  # it does reverse into the wall
+    if forward:
+        assert end != "stuck" and max(throttle) == rc.forward_throttle and max(vx) > 2.0
+    else:
+        assert end == "stuck" and max(throttle) < 0 and max(vx) < 2.0
+
+
 def test_training_evaluation_races_cover_both_start_sides() -> None:
     from mjrace.agents import make_agent
     from mjrace.train.callbacks import EVAL_FIELDS, evaluation_races
