@@ -19,7 +19,12 @@ class RacelineConfig:
             then keeps ``(car width + margin) / 2`` from each boundary.
         width_margin_length_frac: the margin is at least this fraction of the car's length: a
             long car's corners swing out further at a given yaw error (a 4.7 m car at 0.05 rad
-            by 0.12 m), so 0.2 m is too little for a full-size car at 35 m/s.
+            by 0.12 m), so 0.2 m is too little for a full-size car at 35 m/s. With 0.1 (0.235 m
+            from each side of the `formula` car to the boundary) `lqr` and `mcts-lqr` touched
+            Spa's wall at the same place every lap: the tracker 0.07 m off the line, its corner
+            0.1 m further out where the boundary bends; with 0.15 (0.35 m) none of the eight
+            TUM circuits has a wall contact in 2 laps of either, and the line's lap time grows
+            by 0.2 %.
         boundary_tolerance_m: extra clearance kept inside the corridor at the samples, so that
             the spline between samples does not cross the boundary (m).
         max_iterations: re-linearisations of the curvature (QP solves) at most.
@@ -78,7 +83,7 @@ class RacelineConfig:
     min_step_m: float = 0.25
     max_step_m: float = 3.0
     width_margin_m: float = 0.2
-    width_margin_length_frac: float = 0.1
+    width_margin_length_frac: float = 0.15
     boundary_tolerance_m: float = 0.0
     max_iterations: int = 20
     curvature_tol: float = 0.01
