@@ -16,7 +16,12 @@ class RacelineConfig:
         min_step_m: smallest automatic step (m).
         max_step_m: largest automatic step (m).
         width_margin_m: margin added to the car's width when no width is given (m); the line
-            then keeps ``(car width + margin) / 2`` from each boundary.
+            then keeps ``(car width + margin) / 2`` from each boundary. 0.3: with 0.2 (0.1 m
+            from each side of the `h2h` car to the wall) `lqr` and `mcts-lqr` alone touched a
+            wall on 1-2 of 30-50 generated tracks and on val-2, always at v_max through a fast
+            bend where the body slips 0.15 rad and its rear corner swings 0.07 m out; with 0.3
+            they lap the 50 + 30 generated and 8 shipped tracks with one wall contact in all
+            (the 50-track set's hardest, gen-cw-steep-2043).
         width_margin_length_frac: the margin is at least this fraction of the car's length: a
             long car's corners swing out further at a given yaw error (a 4.7 m car at 0.05 rad
             by 0.12 m), so 0.2 m is too little for a full-size car at 35 m/s. With 0.1 (0.235 m
@@ -82,7 +87,7 @@ class RacelineConfig:
     target_points: int = 1500
     min_step_m: float = 0.25
     max_step_m: float = 3.0
-    width_margin_m: float = 0.2
+    width_margin_m: float = 0.3
     width_margin_length_frac: float = 0.15
     boundary_tolerance_m: float = 0.0
     max_iterations: int = 20
