@@ -163,6 +163,36 @@ def test_collision_rule_filters_moves() -> None:
     assert any(mv[0] == 1 for mv in legal)
 
 
+@pytest.mark.parametrize("rule_m", [None, 30.0])
+def test_lane_rule_keeps_the_lane_over_straights_with_the_rival_near(rule_m) -> None:
+    """``GameConfig.lane_rule_range_m``: over a straight segment, with the other player within
+    the range along the track, the only legal moves keep the lane; far away, or off a
+    straight, or with the rule off, lane changes stay legal. Searched plans obey it."""
+    game = Game(GRID, LIMITS, GameConfig(opponent_model="optimal", lane_rule_range_m=rule_m))
+    straight = [k for k in range(K) if GRID.is_straight[k]]
+    bend = [k for k in range(K) if not GRID.is_straight[k]]
+    assert straight and bend
+    k0 = K + straight[len(straight) // 2]
+    ego = PlayerState(k0, 2, 5, 0.0)
+    near = game.match(ego, PlayerState(k0 - 2, 2, 5, -0.3), 6)  # 10 m behind
+    lanes = {m[0] for m in near.legal_moves(near.root, 0)}
+    if rule_m is None:
+        assert lanes == {1, 2, 3}
+    else:
+        assert lanes == {2}
+        res = search(near, MCTSConfig(iterations=200, seed=0))
+        for a, b in zip(res.ego[:-1], res.ego[1:]):  # the plan: no change over a straight ...
+            opp = [o for o in res.opponent if o.k <= a.k]
+            gap = abs(game.S(a.k) - game.S(opp[-1].k)) if opp else math.inf
+            if GRID.is_straight[a.k % K] and gap < rule_m:  # ... while the rival is near
+                assert b.lane == a.lane, (a, b)
+    far = game.match(ego, PlayerState(k0 - 10, 2, 5, -3.0), 6)  # 50 m behind
+    assert {m[0] for m in far.legal_moves(far.root, 0)} == {1, 2, 3}
+    kb = K + bend[len(bend) // 2]
+    in_bend = game.match(PlayerState(kb, 2, 5, 0.0), PlayerState(kb - 2, 2, 5, -0.3), 6)
+    assert len({m[0] for m in in_bend.legal_moves(in_bend.root, 0)}) > 1
+
+
 def test_game_checker_finds_violations() -> None:
     game = Game(GRID, LIMITS, GameConfig())
     a = [PlayerState(0, 1, 5, 0.0), PlayerState(1, 1, 5, 0.5), PlayerState(2, 1, 5, 1.0)]

@@ -144,3 +144,25 @@ def test_from_car_params() -> None:
     pl = HighLevelPlanner(GRID, PlannerLimits.from_car(car), PlannerConfig())
     e, v = pl.target(0.5, -4.0, 15.0, time=0.0)
     assert -5.0 <= e <= 5.0 and 0.0 < v <= 20.0
+
+
+def test_build_planner_takes_the_races_lane_rule() -> None:
+    """The grid's straights are the race's (its ``lane_rule_straight_kappa``); the game's hard
+    lane rule is on only with ``PlannerConfig.obey_lane_rule``, at the race's range."""
+    import dataclasses
+
+    from mjrace.control.targets import build_planner
+    from mjrace.sim.race import RaceConfig
+    from mjrace.task.assets import raceline, track
+    from mjrace.vehicle import load_car
+
+    tk, car = track("oval"), load_car("h2h")
+    line = raceline(tk, car)
+    loose = build_planner(tk, line, car, 24, race_config=RaceConfig(lane_rule_straight_kappa=10.0))
+    strict = build_planner(tk, line, car, 24, race_config=RaceConfig(lane_rule_straight_kappa=1e-9))
+    assert loose.game.is_straight.all() and not strict.game.is_straight.any()
+    assert loose.game.config.lane_rule_range_m is None
+    rc = RaceConfig(lane_rule_range_m=40.0)
+    on = build_planner(tk, line, car, 24, race_config=rc,
+                       config=dataclasses.replace(PlannerConfig(), obey_lane_rule=True))
+    assert on.game.config.lane_rule_range_m == 40.0

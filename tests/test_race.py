@@ -197,6 +197,23 @@ def test_bad_race_config(kwargs):
         RaceConfig(**kwargs)
 
 
+def test_a_checkpoint_is_on_a_straight_when_the_segment_just_driven_is():
+    """``LaneChangeRule.straight[k]`` judges the change a car makes from checkpoint k - 1 to k
+    by that segment's curvature (checked here against the centerline sampled densely)."""
+    from mjrace.sim.lane_rule import LaneChangeRule
+    from mjrace.tracks.registry import load_track
+
+    track = load_track("oval")
+    cps = np.arange(0.0, track.length - 1e-9, 10.0)
+    rule = LaneChangeRule(track, cps, 2, n_lanes=5, straight_kappa=0.02, range_m=25.0)
+    bounds = np.append(cps, track.length)
+    for k in range(len(cps)):
+        j = (k - 1) % len(cps)  # the segment from checkpoint k - 1 to k
+        s = np.linspace(bounds[j], bounds[j + 1], 200, endpoint=False)
+        assert rule.straight[k] == bool(np.max(np.abs(track.curvature(s))) < 0.02), k
+    assert rule.straight.any() and not rule.straight.all()
+
+
 def test_lane_changes_are_illegal_only_on_straights_with_a_rival_near():
     """Thakkar et al.'s rule: a lane change on a straight counts only while another car is near."""
     from mjrace.sim.lane_rule import LaneChangeRule

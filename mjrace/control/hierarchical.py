@@ -105,7 +105,7 @@ class HierarchicalAgent:
         )
         self.planner = build_planner(
             track, raceline, context.car, n_cp, cfg.objective, cfg.n_lanes, cfg.iterations,
-            seed=0 if seed is None else int(seed),
+            seed=0 if seed is None else int(seed), race_config=None if core is None else core.race.config,
         )
         self.track = track
         self.index = context.index

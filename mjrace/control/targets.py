@@ -24,8 +24,8 @@ import numpy as np
 
 from mjrace.errors import ConfigError
 from mjrace.planner import HighLevelPlanner, PlannerConfig, PlannerLimits
-from mjrace.raceline.lanes import make_lane_grid
-from mjrace.sim.race import Race
+from mjrace.raceline.lanes import LaneGridConfig, make_lane_grid
+from mjrace.sim.race import Race, RaceConfig
 
 
 @dataclass(frozen=True)
@@ -62,21 +62,30 @@ class TargetConfig:
 def build_planner(
     track, raceline, car, n_checkpoints: int, objective: str = "raceline", n_lanes: int = 5,
     iterations: int = 200, seed: int = 0, config: PlannerConfig | None = None,
-    max_lane_change: int = 2,
+    max_lane_change: int = 2, race_config: RaceConfig | None = None,
 ) -> HighLevelPlanner:
     """A planner on ``n_checkpoints`` equally spaced checkpoints of ``track`` (first at s = 0,
     as the race's), lanes across the width less the car's half width from each wall.
 
     ``max_lane_change`` lanes may be crossed between two checkpoints (the game's lane-change
     angle limit applies too): the racing line itself crosses up to two of five lanes between
-    checkpoints 10 m apart on the small tracks, and a plan that cannot follow it is slow."""
+    checkpoints 10 m apart on the small tracks, and a plan that cannot follow it is slow.
+
+    The race's lane-change rule (``race_config``, default :class:`~mjrace.sim.race.RaceConfig`'s):
+    its straights (``lane_rule_straight_kappa``) are the grid's, where the objective's
+    ``straight_change`` cost applies; with ``PlannerConfig.obey_lane_rule`` a lane change over
+    one with the rival within ``lane_rule_range_m`` is not a legal move either
+    (``GameConfig.lane_rule_range_m``)."""
+    rc = race_config or RaceConfig()
     grid = make_lane_grid(
-        track, raceline, n_checkpoints=n_checkpoints, n_lanes=n_lanes, margin=0.5 * float(car.width)
+        track, raceline, n_checkpoints=n_checkpoints, n_lanes=n_lanes, margin=0.5 * float(car.width),
+        config=LaneGridConfig(straight_kappa=rc.lane_rule_straight_kappa),
     )
     cfg = config or PlannerConfig()
     cfg = dataclasses.replace(
         cfg,
-        game=dataclasses.replace(cfg.game, objective=objective),
+        game=dataclasses.replace(cfg.game, objective=objective,
+                                 lane_rule_range_m=rc.lane_rule_range_m if cfg.obey_lane_rule else None),
         mcts=dataclasses.replace(cfg.mcts, iterations=iterations, seed=seed),
     )
     limits = PlannerLimits.from_car(car, max_lane_change=max_lane_change)
@@ -158,7 +167,7 @@ class PlannerTargets:
         self.planners = {
             i: build_planner(
                 track, raceline, car, race.n_checkpoints, config.objective,
-                config.n_lanes, config.planner_iterations, seed=i,
+                config.n_lanes, config.planner_iterations, seed=i, race_config=race.config,
             )
             for i in cars
         }

@@ -41,6 +41,13 @@ class PlannerConfig:
     """An opponent more than this far behind the ego (m along the centerline) is left out."""
     speed_floor: float = 0.5
     """Lowest speed (m/s) used to date the passing of the last checkpoint: t_k = t - ds / v."""
+    obey_lane_rule: bool = False
+    """Make the race's lane-change rule a rule of the game (``GameConfig.lane_rule_range_m``
+    from the race's ``lane_rule_range_m``, in :func:`~mjrace.control.targets.build_planner`).
+    Off by default: measured on 12 races of ``ours`` against ``mcts-lqr`` on the test tracks it
+    did not lower the illegal lane changes (``ours`` 9 -> 10, ``mcts-lqr`` 15 -> 17: they come
+    from the cars' tracking near lane boundaries, not from the plans) and ``ours`` hit the
+    walls more (43 -> 53)."""
 
 
 @dataclass

@@ -107,6 +107,8 @@ class Match:
             game.successor_cache(p, self.wear_bins[p], self.orders[p]) for p in (0, 1)
         )
         self._KLB = (game.K, game.L, game.n_speed_bins)
+        self.lane_rule_range = cfg.lane_rule_range_m
+        self._straight = [bool(x) for x in game.is_straight]
 
     def _check_state(self, s: PlayerState, who: str) -> None:
         g = self.game
@@ -146,6 +148,11 @@ class Match:
             self._succ[p][key] = moves
         if Q is None:
             return moves
+        rule = self.lane_rule_range
+        if rule is not None and self._straight[k % K] and abs(self.game.S(k) - self.game.S(Q[_K])) < rule:
+            keep = [m for m in moves if m[0] == lane]
+            if keep:  # the race's lane-change rule: no change over a straight with a rival near
+                moves = keep
         qh = Q[_HIST]
         i2 = k + 1 - Q[_K0]
         if i2 < 0 or i2 >= len(qh):

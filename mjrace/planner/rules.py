@@ -161,6 +161,12 @@ class GameConfig:
     """Weights of the ``min_time`` objective (Thakkar et al.: time relative to the opponent)."""
     collision_m: float = 1.0
     """m of the collision rule: forbidden within ``m * T`` seconds."""
+    lane_rule_range_m: float | None = None
+    """The race's lane-change rule as a rule of the game: with the other player within this
+    distance along the track, a move that changes lane over a straight segment (the grid's
+    ``is_straight``) is not legal (unless every legal move changes lane). ``None``: only the
+    ``straight_change`` cost of the objective. :func:`~mjrace.control.targets.build_planner`
+    sets it, and the straights, from the race's :class:`~mjrace.sim.race.RaceConfig`."""
     collision_T: float | None = None
     """T of the collision rule (s); ``None``: the median time of one checkpoint step on the
     racing line (the game's time step)."""
@@ -204,6 +210,8 @@ class GameConfig:
             )
         if self.n_speed_bins < 2:
             raise ConfigError(f"GameConfig.n_speed_bins must be >= 2, got {self.n_speed_bins}")
+        if self.lane_rule_range_m is not None and not self.lane_rule_range_m >= 0:
+            raise ConfigError(f"GameConfig.lane_rule_range_m must be >= 0 or None, got {self.lane_rule_range_m}")
         if self.n_wear_bins < 1:
             raise ConfigError(f"GameConfig.n_wear_bins must be >= 1, got {self.n_wear_bins}")
         if self.collision_m < 0:

@@ -40,11 +40,12 @@ class LaneChangeRule:
         self.range_m = range_m
         s_dense = track.sample(0.5)
         kappa = np.abs(track.curvature(s_dense))
-        # A checkpoint is on a straight when the segment after the previous one is straight.
+        # A checkpoint is on a straight when the segment after the previous one (the one a car
+        # just drove, from checkpoint k - 1 to k) is straight: max_k[j] is segment j -> j + 1's.
         seg = np.searchsorted(checkpoint_s, s_dense, side="right") - 1
         max_k = np.zeros(len(checkpoint_s))
         np.maximum.at(max_k, seg, kappa)
-        self.straight = np.roll(max_k, -1) < straight_kappa
+        self.straight = np.roll(max_k, 1) < straight_kappa
         self.last_lane: list[int | None] = [None] * n_cars
         self.count = np.zeros(n_cars, dtype=int)
 
