@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -212,3 +214,31 @@ def test_car_following_caps_the_speed_behind_a_slower_car_in_the_own_lane():
     assert off.cap(15.0, [me, lead(1.1 * L)], 0) == 15.0
     with pytest.raises(ConfigError):
         CarFollowing(car, 0.3, gap_lengths=1.0, min_gap_lengths=1.2, range_lengths=6.0, lateral_widths=1.2)
+
+
+def test_car_following_brakes_in_time_for_a_much_slower_car():
+    """With a braking deceleration the speed request is never above the speed from which
+    braking at it reaches the leader's speed by the desired gap; without one (the linear band
+    only) a car 20 m behind a leader 10 m/s slower is not capped at all."""
+    from mjrace.control.speed_control import CarFollowing
+
+    car = load_car("h2h")
+    L = float(car.length)
+    args = dict(time_headway_s=0.3, gap_lengths=2.0, min_gap_lengths=1.2, range_lengths=6.0, lateral_widths=1.2)
+    me = [0.0, 0.0, 0.0, 16.0, 0.0, 0.0]
+    leader = [20.0, 0.0, 0.0, 6.0, 0.0, 0.0]
+    assert CarFollowing(car, **args).cap(16.0, [me, leader], 0) == 16.0
+    a = 5.0
+    braking = CarFollowing(car, **args, brake_decel=a)
+    want = 2.0 * L + 0.3 * 6.0
+    assert braking.cap(16.0, [me, leader], 0) == pytest.approx(math.sqrt(6.0**2 + 2 * a * (20.0 - want)))
+    # the request brakes the car onto the leader's speed at the gap: simulate the approach
+    x, v, t = 0.0, 16.0, 0.0
+    while t < 8.0:
+        lead_x = 20.0 + 6.0 * t
+        v = max(min(v, braking.cap(16.0, [[x, 0, 0, v, 0, 0], [lead_x, 0, 0, 6.0, 0, 0]], 0)), v - a * 0.02)
+        x += v * 0.02
+        t += 0.02
+        assert lead_x - x > 1.2 * L  # never closer than the minimum gap
+    with pytest.raises(ConfigError):
+        CarFollowing(car, **args, brake_decel=0.0)

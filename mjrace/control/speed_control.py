@@ -196,23 +196,3 @@ class CarFollowing:
             frac = max(0.0, (ahead - self.min_gap) / max(want - self.min_gap, 1e-6))
             v_ref = min(v_ref, v_lead * frac)
         return v_ref
-        x, y, yaw, vx = (float(v) for v in states[index][:4])
-        c, s = math.cos(yaw), math.sin(yaw)
-        v_own = max(vx, 0.0)
-        reach = self.range + self.headway * v_own
-        for j, other in enumerate(states):
-            if j == index:
-                continue
-            dx, dy = float(other[0]) - x, float(other[1]) - y
-            ahead, side = c * dx + s * dy, -s * dx + c * dy
-            if ahead <= 0.0 or ahead > reach or abs(side) > self.lateral:
-                continue
-            # the leader's speed along the own heading
-            yaw_j, vx_j, vy_j = float(other[2]), float(other[3]), float(other[4])
-            v_lead = vx_j * math.cos(yaw_j - yaw) - vy_j * math.sin(yaw_j - yaw)
-            want = self.gap + self.headway * max(v_lead, 0.0)
-            if ahead >= want:
-                continue
-            frac = max(0.0, (ahead - self.min_gap) / max(want - self.min_gap, 1e-6))
-            v_ref = min(v_ref, max(v_lead, 0.0) * frac)
-        return v_ref
