@@ -178,6 +178,13 @@ class SideBySide:
         """Hand the car back now (the tracker rejoins its reference another way)."""
         self._lane, self._rate, self._released_at = None, 0.0, None
 
+    def _road(self, track, s: float) -> tuple[float, float]:
+        """The centerline offsets between which the car's sides stay ``edge_margin_m`` inside
+        the road at ``s``."""
+        w_left, w_right = track.widths_at(s)
+        half = 0.5 * self.width + self.config.edge_margin_m
+        return -(float(w_right) - half), float(w_left) - half
+
     def _project(self, track, j: int, x: float, y: float, yaw: float) -> tuple[float, float]:
         hint = self._hints.get(j)
         if hint is None:
@@ -234,9 +241,8 @@ class SideBySide:
             if closest >= limit - 1e-3:
                 continue  # the reference keeps its distance (or opens it)
             lane = e_j - side * gap
-            w_left, w_right = track.widths_at(s_i)
-            half = 0.5 * self.width + c.edge_margin_m
-            lane = min(max(lane, -(float(w_right) - half)), float(w_left) - half)
+            lo, hi = self._road(track, s_i)
+            lane = min(max(lane, lo), hi)
             # behind and not faster: fall in behind it; faster: the pass goes on, beside it
             v_cap = c.yield_fraction * v_j if ds > 0 and v_i < v_j + c.pass_margin_mps else math.inf
             if abs(ds) < best_ds:
@@ -276,9 +282,7 @@ class SideBySide:
         self._rate += min(max(want - self._rate, -dv), dv)
         self._lane += self._rate * self.dt
         # on the road: a lane started at the car's sideways speed must not carry it to the wall
-        w_left, w_right = track.widths_at(s_i)
-        half = 0.5 * self.width + c.edge_margin_m
-        lo, hi = -(float(w_right) - half), float(w_left) - half
+        lo, hi = self._road(track, s_i)
         if self._lane < lo or self._lane > hi:
             self._lane = min(max(self._lane, lo), hi)
             self._rate = 0.0
