@@ -106,6 +106,13 @@ class GridMerge:
         self._end = 0.0
         self._hold_from: float | None = None  # centerline s where the hold began
 
+    @staticmethod
+    def _off_line(ref, state) -> tuple[float, float, float]:
+        """``(s, e, d)`` of a car (``state``: ``x, y, yaw, ...``): its centerline place and its
+        offset from the racing line there."""
+        s, e = ref.project_center(np.asarray(state[:2], dtype=float), float(state[2]))
+        return float(s), float(e), float(e) - float(ref.raceline.offset_at(s))
+
     def _start(self, ref, car, s: float, d0: float, speed: float, yaw: float) -> None:
         c = self.config
         L = float(ref.track.length)
@@ -132,11 +139,10 @@ class GridMerge:
             self.cancel()
             return None, None
         L = float(ref.track.length)
-        s, e = ref.project_center(np.asarray(states[index][:2], dtype=float), float(states[index][2]))
+        s, e, d_now = self._off_line(ref, states[index])
         if self.path is not None and (s - self._end) % L < 0.5 * L:
             self.cancel()  # past the end of the blend
             return None, None
-        d_now = float(e) - float(ref.raceline.offset_at(s))
         if abs(d_now) < self.config.min_offset_m and self.path is None:
             self.cancel()  # on the line already
             return None, None
@@ -161,11 +167,10 @@ class GridMerge:
         self.cancel()
         if ref.raceline is None:
             return None
-        s, e = ref.project_center(np.asarray(state[:2], dtype=float), float(state[2]))
-        d_now = float(e) - float(ref.raceline.offset_at(s))
+        s, _, d_now = self._off_line(ref, state)
         if abs(d_now) < self.config.min_offset_m:
             return None
-        self._start(ref, car, float(s), d_now, float(state[3]), float(state[2]))
+        self._start(ref, car, s, d_now, float(state[3]), float(state[2]))
         return self.path
 
     def follow(self, ref, car, observation) -> tuple[OffsetPath | None, float | None]:

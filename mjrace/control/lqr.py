@@ -215,6 +215,11 @@ class GainSchedule:
         return K, float(d), float(e2)
 
 
+def _requested_speed(target) -> float:
+    """The speed of a planner's ``(e, v)`` target (NaN: none, or no target)."""
+    return math.nan if target is None else float(target[1])
+
+
 class LQRAgent:
     """Discrete LQR tracker of the racing line (or a planner lane) with a PI speed loop."""
 
@@ -342,7 +347,7 @@ class LQRAgent:
         path, hold = self._merge.follow(self.ref, self.car, observation)
         if hold is not None:  # a rival alongside: hold the lane (lane mode) for now, at the
             # lane's own speed profile (the racing line's, taken across, braked late and spun)
-            v_req = math.nan if target is None else float(target[1])
+            v_req = _requested_speed(target)
             target = np.array([hold, v_req if math.isfinite(v_req) else float(self.car.v_max)])
         side = self._side_by_side(observation, path, target)
         on_line = observation.path is None and (target is None or not math.isfinite(float(target[0])))
@@ -357,7 +362,7 @@ class LQRAgent:
         v_target: float | None
         if side is not None:  # the guard's lane beside a rival (or on its way back)
             lane, lane_rate = side.lane, side.rate
-            v_req = math.nan if target is None else float(target[1])
+            v_req = _requested_speed(target)
             # a finite speed request: the lane's own curvature limits it (ReferencePath.errors),
             # and so does the reference it goes back to (a hold beside an S-bend of the racing
             # line left the car 50 % too fast for it on release)

@@ -155,6 +155,7 @@ class SideBySide:
         self.width = float(car.width)
         self.dt = float(dt)
         self.lane_accel = config.lane_accel_fraction * (float(car.D_f) + float(car.D_r)) / float(car.m)
+        self._times = config.horizon_s * np.linspace(0.0, 1.0, config.samples + 1)  # over the horizon
         self._hints: dict[int, float] = {}
         self.hold: SideBySideHold | None = None  # the hold of the last step
         self._lane: float | None = None  # the guard's lane while it has the car
@@ -177,6 +178,10 @@ class SideBySide:
     def release(self) -> None:
         """Hand the car back now (the tracker rejoins its reference another way)."""
         self._lane, self._rate, self._released_at = None, 0.0, None
+
+    def _radius(self, v: float) -> float:
+        """Straight-line distance within which rivals are looked at, for a car at ``v``."""
+        return self.config.search_radius_lengths * self.length + self.config.horizon_s * v
 
     def _road(self, track, s: float) -> tuple[float, float]:
         """The centerline offsets between which the car's sides stay ``edge_margin_m`` inside
@@ -208,12 +213,12 @@ class SideBySide:
         L = float(track.length)
         v_i = max(vx, 0.0)
         gap = (1.0 + c.clearance_widths) * self.width
-        radius = c.search_radius_lengths * self.length + c.horizon_s * v_i
+        radius = self._radius(v_i)
         held = None if self.hold is None else self.hold.rival
         best: SideBySideHold | None = None
         best_ds = math.inf
         ahead: np.ndarray | None = None  # the reference's offsets over the horizon
-        times = c.horizon_s * np.linspace(0.0, 1.0, c.samples + 1)
+        times = self._times
         for j, other in enumerate(states):
             if j == index:
                 continue

@@ -166,6 +166,7 @@ class Game:
             cross = np.abs((b - a)[..., 0] * (c - a)[..., 1] - (b - a)[..., 1] * (c - a)[..., 0])
             self.lane_kappa = 2.0 * cross / np.maximum(ab * bc * ca, 1e-12)
         self._opt = opt.tolist()
+        self._straight = straight.tolist()
         self._straight_seg = (straight & straight[nxt]).tolist()
 
     # ---------------------------------------------------------------- helpers

@@ -108,7 +108,6 @@ class Match:
         )
         self._KLB = (game.K, game.L, game.n_speed_bins)
         self.lane_rule_range = cfg.lane_rule_range_m
-        self._straight = [bool(x) for x in game.is_straight]
 
     def _check_state(self, s: PlayerState, who: str) -> None:
         g = self.game
@@ -149,7 +148,7 @@ class Match:
         if Q is None:
             return moves
         rule = self.lane_rule_range
-        if rule is not None and self._straight[k % K] and abs(self.game.S(k) - self.game.S(Q[_K])) < rule:
+        if rule is not None and self.game._straight[k % K] and abs(self.game.S(k) - self.game.S(Q[_K])) < rule:
             keep = [m for m in moves if m[0] == lane]
             if keep:  # the race's lane-change rule: no change over a straight with a rival near
                 moves = keep
