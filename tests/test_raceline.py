@@ -11,13 +11,17 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 from mjrace.cli import main
-from mjrace.errors import RacelineError
+from mjrace.errors import ConfigError, RacelineError
 from mjrace.raceline import GGV, Raceline, RacelineConfig, compute_raceline, lap_time, speed_profile
+from mjrace.raceline.ggv import GGVFromCarConfig
 from mjrace.raceline.lanes import make_lane_grid
 from mjrace.raceline.raceline import evaluate_line
 from mjrace.tracks.track import Track
+from mjrace.vehicle.dynamics import accelerations, slip_angles
+from mjrace.vehicle.params import load_car
 
 
 def rounded_rectangle(a=60.0, b=30.0, r=10.0, step=0.5, w=(3.5, 3.5), vary=0.0) -> Track:
@@ -85,13 +89,54 @@ def test_ggv_from_car_uses_tires_drivetrain_and_top_speed():
     car = SimpleNamespace(name="t", m=2.0, D_f=10.0, D_r=8.0, C_m1=20.0, C_m2=0.5,
                           C_roll=1.0, C_d=0.01, v_max=1e9)
     ggv = GGV.from_car(car)
-    assert ggv.a_lat_max(5.0) == pytest.approx(9.0)
+    assert ggv.a_lat_max(5.0) == pytest.approx(GGVFromCarConfig().lat_fraction * 9.0)
+    assert GGV.from_car(car, GGVFromCarConfig(lat_fraction=1.0)).a_lat_max(5.0) == pytest.approx(9.0)
     # top speed where C_m1 - C_m2 v - C_roll - C_d v^2 = 0
     v0 = (-0.5 + np.sqrt(0.25 + 4 * 0.01 * 19.0)) / (2 * 0.01)
     assert ggv.v_max == pytest.approx(v0)
     assert ggv.a_long_accel(0.0) == pytest.approx(min(19.0 / 2.0, 8.0 / 2.0))
     assert ggv.a_long_accel(0.9 * v0) < ggv.a_long_accel(0.1 * v0)
     assert ggv.a_long_brake(0.0) > 0
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 1.2])
+def test_ggv_lat_fraction_out_of_range_is_refused(bad):
+    with pytest.raises(ConfigError, match="lat_fraction"):
+        GGVFromCarConfig(lat_fraction=bad)
+
+
+def _steady_corner_slip_over_peak(params, v: float, a_lat: float) -> tuple[float, float]:
+    """Eq. 2 in a steady corner at speed ``v`` and lateral acceleration ``a_lat``: each axle's
+    slip angle over the slip of its Pacejka peak (1 = at the peak)."""
+    w = a_lat / v
+
+    def residual(x):
+        beta, delta, d = x
+        state = np.array([0.0, 0.0, 0.0, v * np.cos(beta), v * np.sin(beta), w])
+        return accelerations(state, np.array([d, delta]), params) * np.array([1.0, 1.0, 10.0])
+
+    sol = least_squares(residual, [0.0, 0.02, 0.2],
+                        bounds=([-0.5, -params.delta_max, -1.0], [0.5, params.delta_max, 1.0]))
+    assert np.abs(sol.fun).max() < 1e-8, "no steady corner at this lateral acceleration"
+    beta, delta, _ = sol.x
+    slips = slip_angles(np.array([0.0, 0.0, 0.0, v * np.cos(beta), v * np.sin(beta), w]), delta, params)
+    peak_f = np.tan(np.pi / (2 * params.C_f)) / params.B_f
+    peak_r = np.tan(np.pi / (2 * params.C_r)) / params.B_r
+    return abs(slips[0]) / peak_f, abs(slips[1]) / peak_r
+
+
+def test_speed_profile_corners_leave_the_tires_a_margin():
+    """At the g-g-v's lateral limit the full-size car corners with both axles clear of their
+    peak slip, so the tracker keeps lateral force to correct with (with lat_fraction = 1 they sit
+    at 0.92 of it and the car spun in Austin's esses)."""
+    car = load_car("formula")
+    ggv = GGV.from_car(car)
+    for v in (0.4 * ggv.v_max, 0.8 * ggv.v_max):
+        front, rear = _steady_corner_slip_over_peak(car, v, float(ggv.a_lat_max(v)))
+        assert front < 0.8 and rear < 0.8
+    at_peak = GGV.from_car(car, GGVFromCarConfig(lat_fraction=1.0))
+    _, rear = _steady_corner_slip_over_peak(car, 30.0, float(at_peak.a_lat_max(30.0)))
+    assert rear > 0.85
 
 
 # ------------------------------------------------------------------ the racing line

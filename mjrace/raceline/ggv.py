@@ -32,11 +32,27 @@ class GGVFromCarConfig:
             (the paper's model brakes through the rear drivetrain force ``F_rx`` with ``d = -1``).
         min_accel_mps2: floor of the forward acceleration limit below top speed, so that the
             forward pass can always make progress up to ``v_max`` (m/s^2).
+        lat_fraction: share of the tires' peak lateral force ``(D_f + D_r) / m`` the speed
+            profile plans to use in a corner. Eq. 2's steady-state cornering limit is that peak
+            sum (solved for the `formula` car at 20-60 m/s: 11.70-11.80 against 11.77 m/s^2),
+            where both axles sit at their Pacejka peak: a corner taken there leaves the tracker
+            no lateral force to correct with, the rear passes its peak and the car spins. With
+            1.0, `lqr` and `mcts-lqr` alone spun off in Austin's esses (radius 120 m at 38 m/s,
+            6 wall contacts in 2 laps, `formula`) and touched the wall of gen-cw-steep-2043
+            (`h2h`); with 0.97 or 0.95 neither has a contact and the best lap is 1.02-1.03 x
+            the (slower) estimate. 0.95 costs 1.4 % of the estimated lap time on Austin.
     """
 
     n_grid: int = 64
     brake_uses_all_tires: bool = False
     min_accel_mps2: float = 1e-3
+    lat_fraction: float = 0.95
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.lat_fraction <= 1.0):
+            raise ConfigError(f"GGVFromCarConfig.lat_fraction must be in (0, 1], got {self.lat_fraction}")
+        if self.n_grid < 2:
+            raise ConfigError(f"GGVFromCarConfig.n_grid must be >= 2, got {self.n_grid}")
 
 
 @dataclass(frozen=True)
@@ -119,7 +135,8 @@ class GGV:
     def from_car(cls, params: Any, config: GGVFromCarConfig | None = None) -> GGV:
         """The g-g-v of a car of the paper's model (eq. 2).
 
-        * lateral: the sum of the Pacejka peak forces over the mass, ``(D_f + D_r) / m``;
+        * lateral: ``lat_fraction`` of the sum of the Pacejka peak forces over the mass,
+          ``(D_f + D_r) / m``;
         * forward: the drivetrain force at full throttle less the resistances,
           ``F = C_m1 - C_m2 v - C_roll - C_d v^2``, capped by the rear (driven) tire peak ``D_r``;
         * braking: the drivetrain at ``d = -1`` plus the resistances,
@@ -161,5 +178,5 @@ class GGV:
         tire_brake = (d_f + d_r) / m if cfg.brake_uses_all_tires else d_r / m
         brake = np.minimum((cm1 - cm2 * v + c_roll + c_d * v * v) / m, tire_brake)
         brake = np.maximum(brake, cfg.min_accel_mps2)
-        lat = np.full_like(v, (d_f + d_r) / m)
+        lat = np.full_like(v, cfg.lat_fraction * (d_f + d_r) / m)
         return cls(v, lat, accel, brake, v_max, source=str(name))
