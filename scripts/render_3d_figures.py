@@ -7,6 +7,10 @@ The figure eight is the lemniscate of the crossing tests (radius 80 m, 8 m wide)
 TUM CSV with its bridge; the generated track is ``generate_track(202, "ccw", "steep")`` with
 2 m of elevation and up to 6 degrees of banking. The car is the ``formula`` car on the figure eight and ``h2h`` on
 the generated track, placed on the road by the World (no race is run).
+
+``--suzuka FILE`` also renders Suzuka's crossover (``track3d_suzuka.png``) from a TUM CSV of the
+circuit (not shipped: the TUM racetrack database's ``Suzuka.csv``), imported with its bridge, a
+``formula`` car on each branch before the crossing.
 """
 
 from __future__ import annotations
@@ -41,9 +45,10 @@ def _write(renderer, data, camera, out: Path) -> None:
     print(f"wrote {out}")
 
 
-def crossing_view(world: World, s_cars: list[float], out: Path) -> None:
+def crossing_view(world: World, s_cars: list[float], out: Path, lookat=(0.0, 0.0, 2.0),
+                  distance: float = 38.0, azimuth: float = 0.0) -> None:
     """The cars at ``s_cars`` (on the centerline), seen from a free camera above the crossing
-    at the origin, between the two branches."""
+    at ``lookat``, between the two branches."""
     import mujoco
 
     tr = world.track
@@ -51,8 +56,8 @@ def crossing_view(world: World, s_cars: list[float], out: Path) -> None:
     world.reset(poses=poses)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (0.0, 0.0, 2.0)
-    cam.distance, cam.azimuth, cam.elevation = 38.0, 0.0, -24.0
+    cam.lookat[:] = lookat
+    cam.distance, cam.azimuth, cam.elevation = distance, azimuth, -24.0
     renderer = make_renderer(world.model, *SIZE)
     world.sync_visuals()
     _write(renderer, world.data, cam, out)
@@ -74,7 +79,9 @@ def chase_view(world: World, s: float, camera: CameraConfig, out: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/figures", help="folder for the PNG files")
-    out = Path(ap.parse_args().out)
+    ap.add_argument("--suzuka", type=Path, default=None, help="TUM CSV of Suzuka: also render its bridge")
+    args = ap.parse_args()
+    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         f8 = read_tum(figure_eight_csv(Path(tmp) / "figure_eight.csv"))
@@ -88,6 +95,24 @@ def main() -> None:
     s_turn = float(banked.sample(1.0)[np.argmax(np.abs(banked.banking(banked.sample(1.0))))]) - 8.0
     chase_view(world, s_turn, CameraConfig(tv_distance_m=14.0, tv_elevation_deg=-18.0,
                                           tv_azimuth_offset_deg=150.0), out / "track3d_banked.png")
+    world.close()
+    if args.suzuka is not None:
+        suzuka_view(args.suzuka, out / "track3d_suzuka.png")
+
+
+def suzuka_view(csv: Path, out: Path) -> None:
+    """Suzuka's crossover: the imported bridge, a car on each branch 30 m before the crossing."""
+    from mjrace.tracks.crossings import find_crossings
+
+    track = read_tum(csv)
+    (cross,) = find_crossings(track)
+    lower, upper = sorted((cross.s_a, cross.s_b), key=lambda s: float(track.elevation(s)))
+    x, y = track.to_cartesian(lower, 0.0)
+    world = World(track, cars=["formula", "formula"])
+    # look along the lower road from behind its car, the deck crossing the view
+    azimuth = float(np.degrees(track.heading(lower))) + 200.0
+    crossing_view(world, [lower - 30.0, upper - 30.0], out, lookat=(float(x), float(y), 2.5),
+                  distance=70.0, azimuth=azimuth)
     world.close()
 
 

@@ -118,10 +118,13 @@ def test_target_kl_variant_and_early_stop(tmp_path: Path) -> None:
 
     from mjrace.train.trainer import train
 
-    base, bounded = load_method_config("ours"), load_method_config("ours-target-kl")
-    assert base.ppo.target_kl == 0.0 and bounded.ppo.target_kl == 0.02
-    assert bounded.env_config() == base.env_config() and bounded.curriculum == base.curriculum
-    assert dataclasses.replace(bounded.ppo, target_kl=0.0) == base.ppo
+    bounded, unbounded = load_method_config("ours"), load_method_config("ours-unbounded")
+    assert bounded.ppo.target_kl == 0.02 and unbounded.ppo.target_kl == 0.0
+    assert unbounded.env_config() == bounded.env_config() and unbounded.curriculum == bounded.curriculum
+    assert dataclasses.replace(unbounded.ppo, target_kl=0.02) == bounded.ppo
+    # every shipped method trains with the bound unless it says otherwise
+    for name in ("ours-no-cbf", "ours-no-curriculum", "thakkar", "e2e"):
+        assert load_method_config(name).ppo.target_kl == 0.02
     with pytest.raises(ConfigError, match="target_kl"):
         load_method_config("ours", {"ppo.target_kl": -0.1})
     # 2 rollouts of 2 minibatches, 2 epochs each: 4 epochs in all; with a bound no update can

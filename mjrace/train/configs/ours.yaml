@@ -33,7 +33,11 @@ ppo: &ppo
   max_grad_norm: 0.5
   log_std_init: -0.7
   learning_rate_final_frac: 1.0   # the step size at the end over the start: 1 = constant; < 1 = linear decay
-  target_kl: 0.0   # stop an update's epochs once approx_kl > 1.5 x this; 0 = never (SB3's default)
+  # Stop an update's epochs once approx_kl > 1.5 x this (0 = never, SB3's default). Unbounded,
+  # the updates' KL grew from 0.015 to 0.1-0.25 as the policy's std shrank and the runs declined
+  # after 1M steps (71 % of episodes ending at a wall at 1.4-1.5M); bounded at 0.02: 36 %, twice
+  # the laps per episode (results/decline, docs/training.md). Runs before 2026-12-19 used 0.
+  target_kl: 0.02
 network: {layers: 8, units: 128, activation: tanh}
 training:
   total_steps: 2000000
