@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mjrace.raceline.cli",
     "mjrace.eval.cli",
     "mjrace.train.cli",
+    "mjrace.train.stats_cli",
 )
 
 

@@ -111,3 +111,87 @@ def plot_selection(runs: dict[str, Path], out_png: Path) -> Path:
     axes[0].set_title("validation win rate vs opponent (circled: chosen)")
     axes[1].set_title("validation laps per race")
     return _finish(fig, axes, out_png, "env steps of the candidate")
+
+
+def seed_band(folders: list[Path], key: str = "ep_return", step: float = 50_000.0,
+              csv_name: str = "curves.csv") -> dict[str, list[float]]:
+    """Mean and min-max band over seeds of a run column, on a common step grid.
+
+    Each seed's column is averaged into windows ``(k step, (k + 1) step]`` of env steps
+    (episode-weighted where the file has an ``episodes`` column); the grid covers the windows
+    every seed reached.
+
+    Returns:
+        ``{"steps": window ends, "mean": ..., "lo": ..., "hi": ..., "n_seeds": [n]}``; empty
+        lists when no seed has the column.
+    """
+    per_seed = []
+    for folder in folders:
+        rows = _rows(Path(folder) / csv_name)
+        sums: dict[int, list[float]] = {}
+        for r in rows:
+            if r.get(key) in (None, ""):
+                continue
+            w = float(r["episodes"]) if r.get("episodes") not in (None, "") else 1.0
+            if w <= 0:
+                continue
+            b = int((float(r["steps"]) - 1.0) // step)  # window (b step, (b + 1) step]
+            acc = sums.setdefault(b, [0.0, 0.0])
+            acc[0] += w * float(r[key])
+            acc[1] += w
+        if sums:
+            per_seed.append({b: s / n for b, (s, n) in sums.items() if n > 0})
+    if not per_seed:
+        return {"steps": [], "mean": [], "lo": [], "hi": [], "n_seeds": [0]}
+    last = min(max(d) for d in per_seed)
+    bins = [b for b in range(last + 1) if all(b in d for d in per_seed)]
+    vals = [[d[b] for d in per_seed] for b in bins]
+    return {"steps": [(b + 1) * step for b in bins], "mean": [sum(v) / len(v) for v in vals],
+            "lo": [min(v) for v in vals], "hi": [max(v) for v in vals], "n_seeds": [len(per_seed)]}
+
+
+def plot_seed_bands(groups: dict[str, list[Path]], out_png: Path, key: str = "ep_return",
+                    label: str = "training reward per episode", marks: dict[str, float] | None = None,
+                    step: float = 50_000.0) -> Path:
+    """The paper's Fig. 3a with seeds: per group (a method), the mean of ``key`` over its seeds'
+    runs and the band between the lowest and the highest seed; ``marks`` draws vertical lines
+    (e.g. ``{"t_start": 5e5, "t_end": 1.5e6}``)."""
+    fig, axes = _subplots(1, 1, figsize=(8, 4.5))
+    ax = axes
+    for name, folders in groups.items():
+        band = seed_band(folders, key, step)
+        if not band["steps"]:
+            continue
+        line = ax.plot(band["steps"], band["mean"], label=f"{name} ({band['n_seeds'][0]} seeds)")[0]
+        ax.fill_between(band["steps"], band["lo"], band["hi"], color=line.get_color(), alpha=0.2)
+    for text, x in (marks or {}).items():
+        ax.axvline(x, color="grey", ls="--", lw=1)
+        ax.text(x, 1.0, f" {text}", transform=ax.get_xaxis_transform(), va="top", fontsize=9, color="grey")
+    ax.set_title(label)
+    return _finish(fig, [ax], out_png)
+
+
+def plot_seed_wins(groups: dict[str, list[Path]], out_png: Path) -> Path:
+    """The paper's Fig. 3b with seeds: win rate against the in-training evaluation opponent at
+    each evaluation, mean over a group's seeds and the band between the lowest and highest."""
+    fig, axes = _subplots(1, 1, figsize=(8, 4.5))
+    ax = axes
+    for name, folders in groups.items():
+        per_seed = []
+        for folder in folders:
+            by: dict[float, list[int]] = {}
+            for r in _rows(Path(folder) / "evaluation.csv"):
+                by.setdefault(float(r["steps"]), []).append(int(r["win"]))
+            if by:
+                per_seed.append({x: sum(v) / len(v) for x, v in by.items()})
+        if not per_seed:
+            continue
+        xs = sorted(set.intersection(*(set(d) for d in per_seed)))
+        if not xs:
+            continue
+        vals = [[d[x] for d in per_seed] for x in xs]
+        line = ax.plot(xs, [sum(v) / len(v) for v in vals], "o-", label=f"{name} ({len(per_seed)} seeds)")[0]
+        ax.fill_between(xs, [min(v) for v in vals], [max(v) for v in vals], color=line.get_color(), alpha=0.2)
+    ax.set_title("win rate against the evaluation opponent across training")
+    ax.set_ylim(-0.05, 1.05)
+    return _finish(fig, [ax], out_png)
