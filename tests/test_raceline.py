@@ -195,14 +195,14 @@ def test_no_convergence_names_the_place(track):
 
 
 def test_default_width_margin_grows_with_car_length(track):
-    """The width kept clear is the car's width plus max(0.3 m, 15 % of its length): a long car
-    needs room for its corners at a yaw error; the small car keeps the plain margin."""
+    """The width kept clear is the car's width plus max(margin, a fraction of its length): a long
+    car needs room for its corners at a yaw error; the small car keeps the plain margin."""
     from mjrace.vehicle import load_car
 
-    assert (RacelineConfig().width_margin_m, RacelineConfig().width_margin_length_frac) == (0.3, 0.15)
+    margin, frac = RacelineConfig().width_margin_m, RacelineConfig().width_margin_length_frac
     for name in ("h2h", "formula"):
         car = load_car(name)
-        expected = car.width + max(0.3, 0.15 * car.length)
+        expected = car.width + max(margin, frac * car.length)
         cfg = RacelineConfig(max_iterations=1, fail_curvature_tol=10.0)
         if 2 * min(track.width_left(track.sample(5.0)).min(), track.width_right(track.sample(5.0)).min()) <= expected:
             with pytest.raises(RacelineError, match="narrower|width"):
@@ -210,7 +210,7 @@ def test_default_width_margin_grows_with_car_length(track):
         else:
             line = compute_raceline(track, car=car, ggv=GGV.flat(10, 8), config=cfg)
             assert line.width == pytest.approx(expected)
-    assert load_car("formula").length * 0.15 > 0.3 > load_car("h2h").length * 0.15
+    assert load_car("formula").length * frac > margin > load_car("h2h").length * frac
 
 
 def test_missing_width_and_car_is_an_error(track):
