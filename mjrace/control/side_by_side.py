@@ -62,7 +62,8 @@ class SideBySideConfig:
             track.
         lane_time_constant_s: the held lane pursues the reference's offset this far ahead in
             time, closing the distance at 1 / this rate.
-        lane_rate_mps: the held lane's fastest sideways motion, m/s.
+        lane_rate_mps: the held lane's fastest sideways motion towards a hold, m/s; on the way
+            back, its fastest closing speed on the reference (relative to the reference's own).
         lane_accel_fraction: the held lane's sideways acceleration is at most this fraction of
             the car's grip ``(D_f + D_r) / m``.
         handover_m: the lane hands the car back to the reference when it is this close to it...
@@ -282,7 +283,13 @@ class SideBySide:
                     or time - self._released_at > c.max_return_s:
                 self.release()
                 return None
-        want = min(max((e_look - self._lane) / c.lane_time_constant_s, -c.lane_rate_mps), c.lane_rate_mps)
+        if hold is not None:  # towards the held lane at a bounded sideways speed
+            want = min(max((e_look - self._lane) / c.lane_time_constant_s, -c.lane_rate_mps), c.lane_rate_mps)
+        else:  # on the way back: the reference's own sideways speed plus a bounded closing speed;
+            # bounded absolutely, the lane could not catch a racing line crossing the track at
+            # 6 m/s and was let go after max_return_s 1.4 m off it (full lock at 20 m/s, a spin)
+            want = ref_rate + min(max((e_now - self._lane) / c.lane_time_constant_s, -c.lane_rate_mps),
+                                  c.lane_rate_mps)
         dv = self.lane_accel * self.dt
         self._rate += min(max(want - self._rate, -dv), dv)
         self._lane += self._rate * self.dt
