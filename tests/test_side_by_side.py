@@ -126,6 +126,46 @@ def test_the_held_lane_keeps_the_gap_and_hands_back_on_the_reference(core):
     assert np.max(np.abs(de)) <= SideBySideConfig().lane_rate_mps + 1e-6
 
 
+def test_the_returning_lane_keeps_up_with_a_fast_reference(core):
+    """On the way back the lane moves with the reference and closes on it at a bounded speed:
+    a reference crossing the track at 4.5 m/s (faster than ``lane_rate_mps``) stays within reach,
+    where a lane bounded absolutely fell 1.4 m behind it and was let go there (a spin)."""
+    car, dt, cfg = core.car, core.dt, SideBySideConfig()
+    guard = SideBySide(car, cfg, dt)
+    ramp: dict[str, float] = {}
+    slope = 4.5 / 10.0  # m per m at 10 m/s: 4.5 m/s sideways
+
+    def reference(pts):
+        pts = np.asarray(pts, dtype=float)
+        if "s" not in ramp:
+            return np.full(np.shape(pts), 1.0)
+        return np.clip(1.0 - slope * (pts - ramp["s"]), -2.5, 1.0)
+
+    s, e, rate, t = S0, 0.0, 0.0, 0.0
+    rival_s = S0 + 0.3
+    gaps = []
+    for k in range(300):
+        v_rival = 10.0 if k < 50 else 14.0
+        request = guard.step(core.track, _states(core, (s, e, 10.0), (rival_s, 1.0, v_rival)), 0, t, s, e,
+                             rate, reference)
+        if request is None:
+            if k > 0:
+                break
+        else:
+            if request.hold is None and "s" not in ramp:
+                ramp["s"] = s  # the return begins: the reference starts across the track
+            e, rate = request.lane, request.rate
+            ref_here, ref_ahead = (float(v) for v in reference(np.array([s, s + 10.0 * cfg.lane_time_constant_s])))
+            if "s" in ramp and s - ramp["s"] > 4.0 and ref_ahead > -2.5:  # 0.4 s into the return, on the ramp
+                gaps.append(abs(e - ref_here))
+        s += 10.0 * dt
+        rival_s += v_rival * dt
+        t += dt
+    assert "s" in ramp and gaps, "the guard never held and returned"
+    assert max(gaps) < 0.2  # bounded absolutely (3 m/s), the lane fell 0.27 m behind here, and further
+    assert request is None and abs(e - float(reference(np.array([s]))[0])) < 0.4  # handed back near it
+
+
 def _contacts_in_first_lap(track_arg, guard_on: bool) -> tuple[int, int, int]:
     """``mcts-lqr`` (left slot) against ``lqr`` for one lap: opponent contacts and each car's
     wall contacts."""
