@@ -19,13 +19,7 @@ from pathlib import Path
 import yaml
 
 from mjrace.errors import ConfigError
-
-
-def _list(text: str) -> tuple[str, ...]:
-    items = tuple(t.strip() for t in text.split(",") if t.strip())
-    if not items:
-        raise argparse.ArgumentTypeError("give at least one comma-separated item")
-    return items
+from mjrace.train.cli import _list
 
 
 def register(sub: argparse._SubParsersAction) -> None:
