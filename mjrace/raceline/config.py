@@ -21,13 +21,12 @@ class RacelineConfig:
             wall on 1-2 of 30-50 generated tracks and on val-2, always at v_max through a fast
             bend where the body slips 0.15 rad and its rear corner swings 0.07 m out; with 0.3
             they lap the 50 + 30 generated and 8 shipped tracks with one wall contact in all
-            (the 50-track set's hardest, gen-cw-steep-2043). 0.4 since the speed profile plans
-            corners at 0.95 of the tire peaks (``GGVFromCarConfig.lat_fraction``): there the
-            `h2h` car's soft tire (peak slip 0.43 rad) corners at a steady body slip of about
-            0.25 rad, which swings its rear corner 0.11 m out of the 0.15 m a side that 0.3
-            left, and `lqr` alone touched the wall of gen-cw-steep-7011 in a long bend at v_max
-            (tracking 0.25 m wide of the line at the exit); with 0.4 it does not, the lap
-            estimate 0.3 % longer. The `formula` car's margin is set by its length (below).
+            (the 50-track set's hardest, gen-cw-steep-2043). 0.4 was tried with the corners at
+            0.95 of the tire peaks (``GGVFromCarConfig.lat_fraction``; the `h2h` car's soft tire
+            then corners at ~0.25 rad of body slip, its rear corner 0.11 m out): it kept
+            gen-cw-steep-7011 clean alone, but pairs and `pure-pursuit` were no better (48 and
+            49 of 50 against 49 and 50) and the default race's `mcts-lqr` touched a wall in
+            traffic, so the margin stays 0.3 (results/robustness/*-margin04).
         width_margin_length_frac: the margin is at least this fraction of the car's length: a
             long car's corners swing out further at a given yaw error (a 4.7 m car at 0.05 rad
             by 0.12 m), so 0.2 m is too little for a full-size car at 35 m/s. With 0.1 (0.235 m
@@ -93,7 +92,7 @@ class RacelineConfig:
     target_points: int = 1500
     min_step_m: float = 0.25
     max_step_m: float = 3.0
-    width_margin_m: float = 0.4
+    width_margin_m: float = 0.3
     width_margin_length_frac: float = 0.15
     boundary_tolerance_m: float = 0.0
     max_iterations: int = 20
