@@ -124,15 +124,18 @@ def _car_values(record: dict[str, Any], car: dict[str, Any]) -> dict[str, float 
     }
 
 
-def _cross_method(records: Iterable[dict[str, Any]]):
-    """(record, car, method, seed) of every car in a race between two different methods."""
+def _cross_method(records: Iterable[dict[str, Any]]) -> tuple[list[tuple], int]:
+    """``(record, car, method, seed)`` of every car in a race between two different methods,
+    and the number of two-car races between one method's seeds (left out)."""
+    rows, same = [], 0
     for rec in records:
         cars = rec.get("cars", [])
         methods = [split_agent(c["agent"])[0] for c in cars]
         if len(cars) != 2 or methods[0] == methods[1]:
+            same += len(cars) == 2
             continue
-        for car, method in zip(cars, methods):
-            yield rec, car, method, split_agent(car["agent"])[1]
+        rows += [(rec, car, method, split_agent(car["agent"])[1]) for car, method in zip(cars, methods)]
+    return rows, same
 
 
 def table_one(
@@ -152,11 +155,11 @@ def table_one(
         "bootstrap": {...}, "excluded_same_method_races": n}``.
     """
     cfg = config or BootstrapConfig()
-    recs = list(records)
+    cars, same = _cross_method(records)
     values: dict[str, dict[Any, dict[str, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
     races: dict[str, int] = defaultdict(int)
     order: list[str] = []
-    for rec, car, method, seed in _cross_method(recs):
+    for rec, car, method, seed in cars:
         if method not in order:
             order.append(method)
         races[method] += 1
@@ -171,8 +174,6 @@ def table_one(
         for key in METRICS:
             row[key] = bootstrap([by_seed[s][key] for s in by_seed], cfg)
         out[method] = row
-    same = sum(1 for rec in recs if len(rec.get("cars", [])) == 2
-               and split_agent(rec["cars"][0]["agent"])[0] == split_agent(rec["cars"][1]["agent"])[0])
     return {"methods": out, "bootstrap": {"n_resamples": cfg.n_resamples, "level": cfg.level, "seed": cfg.seed},
             "excluded_same_method_races": same}
 
@@ -218,9 +219,8 @@ def _fmt(est: dict[str, Any], digits: int) -> str:
     return f"{f.format(est['mean'])} [{f.format(est['lo'])}, {f.format(est['hi'])}]"
 
 
-#: Digits shown per metric in the Markdown table.
-_DIGITS = {"win_rate": 2, "mean_lap_time_s": 2, "raceline_distance_m": 2, "wall_collisions": 2,
-           "rear_end_collisions": 2, "illegal_lane_changes": 2}
+#: Decimals shown for every metric in the Markdown table.
+_DIGITS = 2
 
 
 def format_table_one(table: dict[str, Any]) -> str:
@@ -230,7 +230,7 @@ def format_table_one(table: dict[str, Any]) -> str:
     lines = [head, "|" + "---|" * (3 + len(METRICS))]
     for method, row in table["methods"].items():
         seeds = ",".join(str(s) for s in row["seeds"]) or "-"
-        cells = [_fmt(row[k], _DIGITS[k]) for k in METRICS]
+        cells = [_fmt(row[k], _DIGITS) for k in METRICS]
         lines.append(f"| {method} | {seeds} | {row['races']} | " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"Mean [{level} % interval] over seeds and races (two-level bootstrap, "

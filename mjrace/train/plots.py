@@ -141,13 +141,19 @@ def seed_band(folders: list[Path], key: str = "ep_return", step: float = 50_000.
             acc[1] += w
         if sums:
             per_seed.append({b: s / n for b, (s, n) in sums.items() if n > 0})
+    xs, mean, lo, hi = _band(per_seed)
+    return {"steps": [(b + 1) * step for b in xs], "mean": mean, "lo": lo, "hi": hi,
+            "n_seeds": [len(per_seed)]}
+
+
+def _band(per_seed: list[dict]) -> tuple[list, list[float], list[float], list[float]]:
+    """The keys every seed's ``{x: value}`` has, in order, and the mean, lowest and highest
+    value over the seeds at each (empty lists without seeds)."""
     if not per_seed:
-        return {"steps": [], "mean": [], "lo": [], "hi": [], "n_seeds": [0]}
-    last = min(max(d) for d in per_seed)
-    bins = [b for b in range(last + 1) if all(b in d for d in per_seed)]
-    vals = [[d[b] for d in per_seed] for b in bins]
-    return {"steps": [(b + 1) * step for b in bins], "mean": [sum(v) / len(v) for v in vals],
-            "lo": [min(v) for v in vals], "hi": [max(v) for v in vals], "n_seeds": [len(per_seed)]}
+        return [], [], [], []
+    xs = sorted(set.intersection(*(set(d) for d in per_seed)))
+    vals = [[d[x] for d in per_seed] for x in xs]
+    return xs, [sum(v) / len(v) for v in vals], [min(v) for v in vals], [max(v) for v in vals]
 
 
 def plot_seed_bands(groups: dict[str, list[Path]], out_png: Path, key: str = "ep_return",
@@ -184,14 +190,11 @@ def plot_seed_wins(groups: dict[str, list[Path]], out_png: Path) -> Path:
                 by.setdefault(float(r["steps"]), []).append(int(r["win"]))
             if by:
                 per_seed.append({x: sum(v) / len(v) for x, v in by.items()})
-        if not per_seed:
-            continue
-        xs = sorted(set.intersection(*(set(d) for d in per_seed)))
+        xs, mean, lo, hi = _band(per_seed)
         if not xs:
             continue
-        vals = [[d[x] for d in per_seed] for x in xs]
-        line = ax.plot(xs, [sum(v) / len(v) for v in vals], "o-", label=f"{name} ({len(per_seed)} seeds)")[0]
-        ax.fill_between(xs, [min(v) for v in vals], [max(v) for v in vals], color=line.get_color(), alpha=0.2)
+        line = ax.plot(xs, mean, "o-", label=f"{name} ({len(per_seed)} seeds)")[0]
+        ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2)
     ax.set_title("win rate against the evaluation opponent across training")
     ax.set_ylim(-0.05, 1.05)
     return _finish(fig, [ax], out_png)
