@@ -298,3 +298,29 @@ def test_crash_term_once_when_a_wall_ends_the_race(k_crash):
     assert crash[-1] == -k_crash and all(c == 0.0 for c in crash[:-1])
     env.close()
     assert load_method_config("ours-crash-penalty").env["reward"]["k_crash"] == 10.0
+
+
+@pytest.mark.parametrize("k_lane_rule", [0.0, 2.0])
+def test_lane_rule_term_charges_each_illegal_lane_change_the_race_counts(k_lane_rule):
+    """Weaving across lane boundaries on test-1's straights beside the opponent: the
+    ``lane_rule`` term is ``-k_lane_rule`` exactly on the steps whose checkpoint crossing the
+    race counts as an illegal lane change, and 0 on every other step."""
+    from mjrace.train.config import load_method_config
+
+    env = gym.make("mjrace/HeadToHead-v0", track="test-1", reward={"k_lane_rule": k_lane_rule}).unwrapped
+    env.reset(seed=0)
+    counted, charged = [], []
+    prev = 0
+    for t in range(250):
+        _, r, term, trunc, info = env.step(np.array([0.7, 0.3 * np.sin(2 * np.pi * t / 40)]))
+        counted.append(info["illegal_lane_changes"] > prev)
+        prev = info["illegal_lane_changes"]
+        charged.append(info["reward_terms"]["lane_rule"])
+        assert r == pytest.approx(sum(info["reward_terms"].values()))
+        if term or trunc:
+            break
+    env.close()
+    assert sum(counted) >= 2  # the weave breaks the rule more than once
+    assert charged == [-k_lane_rule if c else 0.0 for c in counted]
+    for m in ("ours", "ours-no-cbf", "thakkar", "e2e", "ours-no-curriculum"):
+        assert load_method_config(m).env["reward"]["k_lane_rule"] == 1.0

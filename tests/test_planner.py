@@ -166,3 +166,18 @@ def test_build_planner_takes_the_races_lane_rule() -> None:
     on = build_planner(tk, line, car, 24, race_config=rc,
                        config=dataclasses.replace(PlannerConfig(), obey_lane_rule=True))
     assert on.game.config.lane_rule_range_m == 40.0
+
+
+@pytest.mark.parametrize("obey", [False, True])
+def test_env_targets_plan_in_the_races_lane_rule_when_asked(obey) -> None:
+    """``TargetConfig.obey_lane_rule`` (the training methods turn it on) reaches the planner of
+    the environment's targets, at the race's own range."""
+    import gymnasium as gym
+
+    env = gym.make("mjrace/HeadToHead-v0", track="test-1",
+                   target={"source": "planner", "planner_iterations": 5, "obey_lane_rule": obey},
+                   race={"lane_rule_range_m": 33.0}).unwrapped  # fmt: skip
+    env.reset(seed=0)
+    (planner,) = env.core.observer.targets.planners.values()
+    assert planner.game.config.lane_rule_range_m == (33.0 if obey else None)
+    env.close()

@@ -41,6 +41,10 @@ class TargetConfig:
         planner_cars: ``"ego"`` (plan for car 0, the learner; the others follow the racing line's
             targets) or ``"all"``.
         straight_kappa: |curvature| (1/m) below which a place counts as a straight.
+        obey_lane_rule: the planner plans in the race's lane-change rule: over a straight with
+            the rival near, keeping the lane is its only legal move
+            (:attr:`~mjrace.planner.high_level.PlannerConfig.obey_lane_rule`). Off by default
+            (the shipped policies were trained without it); the training methods turn it on.
     """
 
     source: str = "raceline"
@@ -49,6 +53,7 @@ class TargetConfig:
     planner_iterations: int = 200
     planner_cars: str = "ego"
     straight_kappa: float = 0.02
+    obey_lane_rule: bool = False
 
     def __post_init__(self) -> None:
         if self.source not in ("raceline", "planner", "none"):
@@ -168,6 +173,7 @@ class PlannerTargets:
             i: build_planner(
                 track, raceline, car, race.n_checkpoints, config.objective,
                 config.n_lanes, config.planner_iterations, seed=i, race_config=race.config,
+                config=PlannerConfig(obey_lane_rule=config.obey_lane_rule),
             )
             for i in cars
         }

@@ -98,7 +98,7 @@ class RaceEnv(gym.Env):
     :mod:`mjrace.task.core` for the table (``OBS_FIELDS`` then the lidar rays, leftmost first).
 
     **Rewards**: the sum of the terms of :mod:`mjrace.task.reward` (target checkpoint, time,
-    swerve, wall, opponent, brake/slip, CBF constraint, progress); each term is in
+    swerve, wall, opponent, brake/slip, CBF constraint, progress, crash, lane rule); each term is in
     ``info["reward_terms"]`` and every weight is a field of ``RewardConfig`` (``reward={...}``).
 
     **Episode end**: ``terminated`` when the ego car finishes its laps, or goes off track, the

@@ -47,7 +47,9 @@ class PlannerConfig:
     Off by default: measured on 12 races of ``ours`` against ``mcts-lqr`` on the test tracks it
     did not lower the illegal lane changes (``ours`` 9 -> 10, ``mcts-lqr`` 15 -> 17: they come
     from the cars' tracking near lane boundaries, not from the plans) and ``ours`` hit the
-    walls more (43 -> 53)."""
+    walls more (43 -> 53), for a policy trained without it. The training methods now train
+    with it (``TargetConfig.obey_lane_rule``) and with the reward charging each illegal lane
+    change (``RewardConfig.k_lane_rule``), so that plan and policy keep the same rule."""
 
 
 @dataclass

@@ -196,6 +196,9 @@ class StepEvents:
     opponent_hit: np.ndarray
     rear_end: np.ndarray
     progress_delta: np.ndarray
+    illegal_lane_change: np.ndarray
+    """The car's checkpoint crossing in this step was an illegal lane change
+    (:class:`~mjrace.sim.lane_rule.LaneChangeRule`), counted in its record."""
 
 
 class Race:
@@ -324,6 +327,7 @@ class Race:
             opponent_hit=np.zeros(n, dtype=bool),
             rear_end=np.zeros(n, dtype=bool),
             progress_delta=np.zeros(n),
+            illegal_lane_change=np.zeros(n, dtype=bool),
         )
         rows = states.tolist()
         track = self.track
@@ -413,6 +417,7 @@ class Race:
                 near = bool(gaps) and min(gaps) < self.lane_rule.range_m
                 if self.lane_rule.update(i, rec.checkpoints_passed, rec.e, near):
                     rec.illegal_lane_changes += 1
+                    ev.illegal_lane_change[i] = True
         return ev
 
     def _end(self, rec: CarRecord, reason: str) -> None:

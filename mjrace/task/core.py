@@ -289,6 +289,7 @@ class RaceCore:
                 violation_sq=float(self.violation_sq[i]),
                 progress=float(ev.progress_delta[i]),
                 crashed=rec.done and rec.end_reason in FAULT_ENDS,  # ended in this step
+                illegal_lane_change=bool(ev.illegal_lane_change[i]),
             )
             terms[i] = t
             rewards[i] = sum(t.values())

@@ -23,6 +23,11 @@ Terms (names are the keys of ``info["reward_terms"]``; DESIGN.md "Rewards"):
 ``crash``       ``-k_crash`` once, on the step the car's race ends by its own fault
                 (:data:`FAULT_ENDS`: a wall contact that ends the episode, off track, the
                 wrong way, stuck). Not one of the paper's terms: 0 in its configuration.
+``lane_rule``   ``-k_lane_rule`` at a checkpoint crossing that the race counts as an illegal
+                lane change (:mod:`mjrace.sim.lane_rule`: another lane than at the checkpoint
+                before, on a straight, a rival near). The paper's ``swerve`` term only sees a
+                fast sideways motion; a slow drift across a lane boundary next to a rival breaks
+                the rule all the same. 0 in the paper's configuration.
 ==============  ===========================================================================
 """
 
@@ -37,7 +42,8 @@ import numpy as np
 from mjrace.sim.lidar import HIT_OPPONENT, HIT_WALL
 from mjrace.sim.race import EndReason
 
-TERMS = ("target", "time", "swerve", "wall", "opponent", "brake_slip", "constraint", "progress", "crash")
+TERMS = ("target", "time", "swerve", "wall", "opponent", "brake_slip", "constraint", "progress", "crash",
+         "lane_rule")
 #: The ends of a car's race that are its own fault, which the ``crash`` term penalises.
 FAULT_ENDS = (EndReason.WALL, EndReason.OFF_TRACK, EndReason.WRONG_WAY, EndReason.STUCK)
 
@@ -64,6 +70,8 @@ class RewardConfig:
             0 follows the paper, where such an end costs only the rewards the car would have
             collected afterwards: at gamma 0.99 and 20 ms steps a horizon of ~2 s, cheap
             against the speed that causes it.
+        k_lane_rule: penalty per illegal lane change (the race's lane-change rule). 0 follows
+            the paper.
         lane_width_m: lateral miss is measured in units of this width in ``d_tc``.
         speed_scale_mps: speed miss beyond the window is measured in units of this in ``d_tc``.
         violation_cap: the CBF violation ``C_right^2 + C_left^2`` is capped at this value in the
@@ -84,6 +92,7 @@ class RewardConfig:
     k_constraint: float = 0.1
     k_progress: float = 0.1
     k_crash: float = 0.0
+    k_lane_rule: float = 0.0
     lane_width_m: float = 1.4
     speed_scale_mps: float = 4.0
     violation_cap: float = 100.0
@@ -117,6 +126,7 @@ def reward_terms(
     violation_sq: float,
     progress: float,
     crashed: bool = False,
+    illegal_lane_change: bool = False,
 ) -> dict[str, float]:
     """The reward terms of one car for one control step (their sum is the reward).
 
@@ -146,6 +156,8 @@ def reward_terms(
     t["progress"] = cfg.k_progress * progress
     if crashed:
         t["crash"] = -cfg.k_crash
+    if illegal_lane_change:
+        t["lane_rule"] = -cfg.k_lane_rule
     return t
 
 
@@ -171,6 +183,7 @@ def reward_bounds(
         + cfg.k_constraint * cfg.violation_cap
         + cfg.k_progress * max_step_m
         + cfg.k_crash
+        + cfg.k_lane_rule
     )
     high = cfg.k_target + cfg.k_progress * max_step_m
     return float(low), float(high)

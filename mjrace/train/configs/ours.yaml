@@ -3,7 +3,11 @@ method: ours
 description: "PPO tracking the raceline-objective MCTS plan, racing line in the observation, tire and CBF curriculum"
 env:
   observation: {reference: raceline}
-  target: {source: planner, objective: raceline, planner_iterations: 50}
+  # obey_lane_rule: the planner plans in the race's lane-change rule (no lane change over a
+  # straight with the rival within 25 m), and reward.k_lane_rule charges the policy for each
+  # illegal lane change the race counts (the shipped policies: 63 in 48 test-track races). Runs
+  # before 2026-12-20 had neither (docs/training.md, "The lane-change rule").
+  target: {source: planner, objective: raceline, planner_iterations: 50, obey_lane_rule: true}
   # Shield time constants of 0.12 s (the standalone shield's default is 0.25 s): measured in the
   # t_s = 0 world, 0.12 s keeps a full-throttle, full-lock car off the wall from all 36 test
   # starts (as 0.25 s does) while an LQR racer behind it laps test-1 in 14.5 s; at 0.25 s the
@@ -13,7 +17,8 @@ env:
   # The shield keeps the car off the walls, so wall hits rarely end an episode: a car that
   # stalls (less than 2 m of new progress in 4 s) ends it instead of creeping for 40 s.
   race: {laps: 2, max_time_s: 40.0, end_on_wall_collision: true, stall_time_s: 4.0}
-  reward: {k_progress: 0.5}   # dense progress shaping (the paper: 0); see docs/training.md
+  # k_progress: dense progress shaping (the paper: 0); see docs/training.md
+  reward: {k_progress: 0.5, k_lane_rule: 1.0}
 curriculum:
   enabled: true
   tire: true
