@@ -204,6 +204,67 @@ def test_schedule_covers_every_pair_and_alternates_sides():
     assert [r["seed"] for r in ab] == [5, 6, 7]
 
 
+def test_method_pairs_go_through_every_seed_combination_on_both_sides():
+    """``pairs="methods"``: seeds of one method never race each other; each pair of methods
+    races ``races_per_pair`` times over the set (``per_track=False``), through all nine seed
+    combinations, each from both sides, the tracks in turn."""
+    agents = ("ours-seed0", "ours-seed1", "ours-seed2", "e2e-seed2", "e2e-seed0", "e2e-seed1", "mcts-lqr")
+    cfg = TournamentConfig(agents=agents, tracks=("t0", "t1"), races_per_pair=20, pairs="methods", per_track=False)
+    races = schedule(cfg)
+    assert len(races) == 3 * 20 and len({r["id"] for r in races}) == len(races)
+    method = {a: a.split("-seed")[0] for a in agents}
+    assert all(method[x] != method[y] for x, y in (r["agents"] for r in races))
+    oe = [r for r in races if r["id"].split("|")[1:3] == ["ours", "e2e"]]
+    assert len(oe) == 20
+    firsts = [tuple(sorted(r["agents"])) for r in oe[:18]]
+    assert len(set(firsts)) == 9 and all(firsts.count(c) == 2 for c in set(firsts))
+    for a, b in zip(oe[0:18:2], oe[1:18:2]):  # a start's two races: the same cars, sides swapped
+        assert tuple(b["agents"]) == tuple(reversed(a["agents"])) and a["track"] == b["track"]
+    for r in races:
+        assert sum(tuple(q["agents"])[0] == r["agents"][0] for q in races if set(q["agents"]) == set(r["agents"])) \
+            == sum(tuple(q["agents"])[1] == r["agents"][0] for q in races if set(q["agents"]) == set(r["agents"]))
+    assert [r["track"] for r in oe].count("t0") == 10
+    seen = {r["track"] for r in oe if "ours-seed1" in r["agents"]}
+    assert seen == {"t0", "t1"}  # no seed combination keeps to one track
+    mc = [r for r in races if r["id"].split("|")[1:3] == ["ours", "mcts-lqr"]]
+    assert {a for r in mc for a in r["agents"]} == {"ours-seed0", "ours-seed1", "ours-seed2", "mcts-lqr"}
+    with pytest.raises(ConfigError, match="two methods"):
+        schedule(TournamentConfig(agents=("ours-seed0", "ours-seed1"), pairs="methods"))
+    with pytest.raises(ConfigError, match="pairs"):
+        TournamentConfig(pairs="seeds")
+
+
+def test_method_pairs_resume_races_again_whose_seeds_changed(tmp_path, monkeypatch):
+    """A race id of method pairs names the methods; when the agent list changes (a seed added),
+    the races whose cars changed are raced again and the others are kept."""
+    cfg = TournamentConfig(agents=("lqr-seed0", "pure-pursuit-seed0"), tracks=("oval",), races_per_pair=4,
+                           laps=1, pairs="methods")
+    calls: list = []
+    monkeypatch.setattr(tournament, "run_race", _fake_race(calls))
+    assert run_tournament(cfg, tmp_path, progress=False)["n_races"] == 4 and len(calls) == 4
+    calls.clear()
+    s = run_tournament(dataclasses.replace(cfg, agents=("lqr-seed0", "lqr-seed1", "pure-pursuit-seed0")),
+                       tmp_path, progress=False)
+    assert s["n_races"] == 4
+    assert [set(a) for a, _ in calls] == [{"lqr-seed1", "pure-pursuit-seed0"}] * 2  # the second start
+    assert s["agents"]["lqr-seed1"]["races"] == 2 and s["agents"]["lqr-seed0"]["races"] == 2
+
+
+def test_cli_tournament_races_over_the_set(tmp_path, monkeypatch, capsys):
+    """``--races-over-set``: ``--races`` per pair over all tracks, one start (both sides) per track
+    in turn; ``--pairs methods`` with unseeded agents is every pair of agents."""
+    calls: list = []
+    monkeypatch.setattr(tournament, "run_race", _fake_race(calls))
+    out = tmp_path / "t"
+    assert main(["tournament", "--agents", "lqr,pure-pursuit,mcts-lqr", "--tracks", "test-0,oval", "--races", "4",
+                 "--races-over-set", "--pairs", "methods", "--laps", "1", "--out", str(out), "--no-progress"]) == 0
+    recs = [json.loads(ln) for ln in (out / "races.jsonl").read_text().splitlines()]
+    assert len(recs) == 3 * 4
+    assert [r["track"] for r in recs[:4]] == ["test-0", "test-0", "oval", "oval"]
+    assert json.loads((out / "config.json").read_text())["per_track"] is False
+    capsys.readouterr()
+
+
 def _record(rid: str, agents, winner: str | None, laps=(10.0,)) -> dict:
     cars = []
     for k, a in enumerate(agents):

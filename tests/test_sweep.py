@@ -116,3 +116,10 @@ def test_sweep_selects_checkpoints_and_races_the_chosen_policies(tmp_path, capsy
     capsys.readouterr()
     assert main([*args, "--resume"]) == 0  # nothing left to do: the same summary
     assert json.loads((out / "summary.json").read_text()) == summary
+    # The same policies by method pairs, into a folder of its own: one pair, its four races (two
+    # starts, both sides each) through both seeds of ours.
+    assert main([*args, "--resume", "--tournament-pairs", "methods", "--tournament-races", "4",
+                 "--tournament-out", "by-method"]) == 0
+    t = json.loads((out / "by-method" / "summary.json").read_text())
+    assert t["n_races"] == 4 and {a: r["races"] for a, r in t["agents"].items()} == {
+        "ours-seed0": 2, "ours-seed1": 2, "pure-pursuit": 4}

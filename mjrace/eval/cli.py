@@ -77,6 +77,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--tracks", type=_agents, default=("test-0", "test-1"),
                    help="comma-separated tracks (default: test-0,test-1)")
     t.add_argument("--races", type=int, default=20, help="races per pair and track (default 20)")
+    t.add_argument("--pairs", choices=("agents", "methods"), default="agents",
+                   help="agents: every pair of agents races; methods: agents named <method>-seed<k> "
+                   "are one method, every pair of methods races, its races going through the "
+                   "methods' seed combinations (default agents)")
+    t.add_argument("--races-over-set", action="store_true",
+                   help="--races per pair over the whole track set (one start per track in turn) "
+                   "instead of per track")
     t.add_argument("--laps", type=int, default=3)
     t.add_argument("--car", default="h2h")
     t.add_argument("--seed", type=int, default=0)
@@ -236,7 +243,8 @@ def _tournament(args: argparse.Namespace) -> int:
         assets.track(tr)
     bcfg = backend_config(args)
     cfg = TournamentConfig(agents=args.agents, tracks=args.tracks, races_per_pair=args.races,
-                           laps=args.laps, car=args.car, seed=args.seed, workers=bcfg.workers or 1)
+                           laps=args.laps, car=args.car, seed=args.seed, workers=bcfg.workers or 1,
+                           pairs=args.pairs, per_track=not args.races_over_set)
     with make_backend(bcfg) as backend:
         summary = run_tournament(cfg, args.out, progress=not args.no_progress, backend=backend)
     print(format_summary(summary))

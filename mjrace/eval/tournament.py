@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,6 +52,15 @@ class TournamentConfig:
         policy_files: agents raced from a policy file under a name of their own (agent name ->
             file), e.g. a sweep's chosen policies as ``ours-seed0``; these names need not be
             registered. (A policy file's path in ``agents`` is an agent too, named by its path.)
+        pairs: ``"agents"``: every pair of agents races; ``"methods"``: the agents named
+            ``<method>-seed<k>`` are one method (:func:`~mjrace.eval.stats.split_agent`), every
+            pair of methods races, and its races go through every combination of the two
+            methods' seeds in turn (both sides of each combination in consecutive races). Three
+            seeds of five methods and ``mcts-lqr`` make 15 pairs instead of 105 (the seeds of
+            one method never race each other), so the paper's 20 races per pair stay affordable.
+        per_track: ``races_per_pair`` races on each track (the default); ``False``: that many
+            over the whole track set, a start (two consecutive races, one per side) per track in
+            turn, as the paper's "20 races per pair".
     """
 
     agents: tuple[str, ...] = ("ours", "ours-no-cbf", "thakkar", "mcts-lqr", "e2e")
@@ -64,24 +74,58 @@ class TournamentConfig:
     workers: int = 1
     cpus_per_race: float = 1.0
     policy_files: dict[str, str] = field(default_factory=dict)
+    pairs: str = "agents"
+    per_track: bool = True
 
     def __post_init__(self) -> None:
+        if self.pairs not in ("agents", "methods"):
+            raise ConfigError(f"tournament pairs must be 'agents' or 'methods', got {self.pairs!r}")
         if self.workers < 1:
             raise ConfigError(f"tournament workers must be >= 1, got {self.workers}")
         if not self.cpus_per_race > 0:
             raise ConfigError(f"tournament cpus_per_race must be > 0, got {self.cpus_per_race}")
 
 
+def method_groups(agents: tuple[str, ...] | list[str]) -> dict[str, list[str]]:
+    """The agents by method (``ours-seed1`` is ``ours``), each method's agents by seed, methods in
+    the order they first appear."""
+    from mjrace.eval.stats import split_agent
+
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for a in agents:
+        method, seed = split_agent(a)
+        groups.setdefault(method, []).append((-1 if seed is None else seed, a))
+    return {m: [a for _, a in sorted(g)] for m, g in groups.items()}
+
+
 def schedule(cfg: TournamentConfig) -> list[dict[str, Any]]:
-    """Every race of the tournament, in order, as ``{id, track, agents, seed}``."""
+    """Every race of the tournament, in order, as ``{id, track, agents, seed}``.
+
+    A race's id names its track, its pair (agents, or methods with ``pairs="methods"``) and its
+    index ``k`` in the pair; race ``k`` uses seed ``cfg.seed + k``."""
+    if cfg.pairs == "methods":
+        groups = method_groups(cfg.agents)
+        if len(groups) < 2:
+            raise ConfigError(f"a tournament of method pairs needs agents of two methods at least, got {list(cfg.agents)}")
+        pairs = [(a, b, groups[a], groups[b]) for a, b in itertools.combinations(groups, 2)]
+    else:
+        pairs = [(a, b, [a], [b]) for a, b in itertools.combinations(cfg.agents, 2)]
     races = []
-    for track in cfg.tracks:
-        for a, b in itertools.combinations(cfg.agents, 2):
+    for track0 in cfg.tracks if cfg.per_track else ("",):
+        for a, b, ga, gb in pairs:
             for k in range(cfg.races_per_pair):
-                pair = (b, a) if cfg.swap_sides and k % 2 else (a, b)
+                j = k // 2  # both sides of one start in consecutive races
+                n_comb = len(ga) * len(gb)
+                if track0:
+                    track, c = track0, j % n_comb  # the seed combination of this start
+                else:  # the tracks in turn; the combinations too, one on after each full round of
+                    # (track, combination) pairs, so that no combination keeps to one track
+                    track = cfg.tracks[j % len(cfg.tracks)]
+                    c = (j + j // math.lcm(len(cfg.tracks), n_comb)) % n_comb
+                x, y = ga[c % len(ga)], gb[c // len(ga)]
+                pair = (y, x) if cfg.swap_sides and k % 2 else (x, y)
                 races.append({
-                    "id": f"{track}|{a}|{b}|{k}", "track": track, "agents": pair,
-                    "seed": cfg.seed + k,
+                    "id": f"{track}|{a}|{b}|{k}", "track": track, "agents": pair, "seed": cfg.seed + k,
                 })
     return races
 
@@ -130,6 +174,10 @@ def _check_resume(path: Path, cfg: TournamentConfig, done: dict[str, dict]) -> N
                           f"({', '.join(diff)}); use another output folder")
 
 
+def _same_race(rec: dict, race: dict) -> bool:
+    return rec.get("track") == race["track"] and [c.get("agent") for c in rec.get("cars", [])] == list(race["agents"])
+
+
 def run_tournament(
     cfg: TournamentConfig,
     out_dir: str | os.PathLike,
@@ -150,10 +198,14 @@ def run_tournament(
         with log.open("a") as f:  # a line cut by a kill: the next record starts on its own line
             f.write("\n")
     planned = schedule(cfg)
+    # A recorded race counts only as the very race planned under its id: the same track and
+    # cars in the same order (with method pairs, a race's seeds follow the agent list).
+    by_id = {r["id"]: r for r in planned}
+    done = {i: rec for i, rec in done.items() if i not in by_id or _same_race(rec, by_id[i])}
     todo = [r for r in planned if r["id"] not in done]
     write_json_atomic(out / "config.json", {
         "agents": list(cfg.agents), "tracks": list(cfg.tracks), "races_per_pair": cfg.races_per_pair,
-        "laps": cfg.laps, "car": cfg.car, "seed": cfg.seed,
+        "laps": cfg.laps, "car": cfg.car, "seed": cfg.seed, "pairs": cfg.pairs, "per_track": cfg.per_track,
         **({"policy_files": dict(cfg.policy_files)} if cfg.policy_files else {}),
     })
     bar = None

@@ -101,6 +101,14 @@ def _register_sweep(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--tournament-tracks", type=_list, default=("test-0", "test-1"),
                    help="tournament tracks (default test-0,test-1)")
     w.add_argument("--tournament-races", type=int, default=20, help="tournament races per pair and track (default 20)")
+    w.add_argument("--tournament-pairs", choices=("agents", "methods"), default="agents",
+                   help="agents: every pair of runs races; methods: every pair of methods, its races "
+                   "going through the methods' seeds (as mjrace tournament --pairs)")
+    w.add_argument("--tournament-out", default="tournament",
+                   help="the tournament's folder inside OUT (default tournament; e.g. tournament-fresh "
+                   "for a second track set)")
+    w.add_argument("--tournament-races-over-set", action="store_true",
+                   help="--tournament-races per pair over the whole track set instead of per track")
     w.add_argument("--laps", type=int, default=3, help="laps of the selection and tournament races (default 3)")
     add_backend_args(w, "local backend: runs side by side (default: as many as the cores allow)")
     w.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -127,10 +135,12 @@ def _sweep(args: argparse.Namespace) -> int:
                               races_per_track=args.select_races, laps=args.laps, from_frac=args.select_from_frac,
                               every=args.select_every) if args.select else None)
     tournament = (TournamentConfig(agents=args.tournament_agents, tracks=args.tournament_tracks,
-                                   races_per_pair=args.tournament_races, laps=args.laps)
+                                   races_per_pair=args.tournament_races, laps=args.laps,
+                                   pairs=args.tournament_pairs, per_track=not args.tournament_races_over_set)
                   if args.tournament else None)
     cfg = SweepConfig(methods=args.methods, seeds=args.seeds, steps=args.steps, overrides=dict(args.set),
-                      cpus_per_run=args.cpus_per_run, select=select, tournament=tournament)
+                      cpus_per_run=args.cpus_per_run, select=select, tournament=tournament,
+                      tournament_out=args.tournament_out)
     with make_backend(bcfg, default_workers=None) as backend:
         summary = run_sweep(cfg, args.out, resume=args.resume, backend=backend, progress=not args.no_progress)
     print(json.dumps(summary, indent=2))

@@ -58,6 +58,8 @@ class SweepConfig:
         tournament: after training (and selection), a tournament of the runs' policies, named
             ``<method>-seed<k>``; its ``agents`` are further agents added to them (``None``: no
             tournament).
+        tournament_out: the tournament's folder, relative to the sweep's (or absolute): a
+            second tournament on other tracks (a fresh set) goes into a folder of its own.
     """
 
     methods: tuple[str, ...]
@@ -67,6 +69,7 @@ class SweepConfig:
     cpus_per_run: float | None = None
     select: SelectionConfig | None = None
     tournament: TournamentConfig | None = None
+    tournament_out: str = "tournament"
 
     def __post_init__(self) -> None:
         if not self.methods:
@@ -246,9 +249,10 @@ def run_sweep(
         files = {name: table[name].get("chosen", table[name]["policy"]) for name, _, _ in runs}
         tcfg = dataclasses.replace(cfg.tournament, agents=(*files, *cfg.tournament.agents),
                                    policy_files={**cfg.tournament.policy_files, **files})
-        ts = run_tournament(tcfg, out / "tournament", progress=progress, backend=backend)
+        t_out = out / cfg.tournament_out
+        ts = run_tournament(tcfg, t_out, progress=progress, backend=backend)
         summary["tournament"] = {
-            "out": str(out / "tournament"), "n_races": ts["n_races"], "failed_races": ts["failed_races"],
+            "out": str(t_out), "n_races": ts["n_races"], "failed_races": ts["failed_races"],
             "win_rate": {a: row["win_rate"] for a, row in ts["agents"].items()},
         }
     return write()
