@@ -256,11 +256,16 @@ def test_cli_tournament_races_over_the_set(tmp_path, monkeypatch, capsys):
     calls: list = []
     monkeypatch.setattr(tournament, "run_race", _fake_race(calls))
     out = tmp_path / "t"
-    assert main(["tournament", "--agents", "lqr,pure-pursuit,mcts-lqr", "--tracks", "test-0,oval", "--races", "4",
-                 "--races-over-set", "--pairs", "methods", "--laps", "1", "--out", str(out), "--no-progress"]) == 0
+    assert main(["tournament", "--agents", "lqr,pure-pursuit,mcts-lqr", "--tracks", "test-0,generated:1:seed=60000",
+                 "--races", "4", "--races-over-set", "--pairs", "methods", "--laps", "1", "--out", str(out),
+                 "--no-progress"]) == 0
     recs = [json.loads(ln) for ln in (out / "races.jsonl").read_text().splitlines()]
     assert len(recs) == 3 * 4
-    assert [r["track"] for r in recs[:4]] == ["test-0", "test-0", "oval", "oval"]
+    gen = str(out / "tracks" / "gen-ccw-moderate-60000.csv")  # a track set's generated track, written once
+    assert [r["track"] for r in recs[:4]] == ["test-0", "test-0", gen, gen]
+    from mjrace.tracks import load_track
+
+    assert load_track(gen).length > 0
     assert json.loads((out / "config.json").read_text())["per_track"] is False
     capsys.readouterr()
 
@@ -399,7 +404,8 @@ def test_tournament_refuses_to_resume_other_settings(tmp_path, monkeypatch):
 @pytest.mark.parametrize("args, message", [
     (["--agents", "lqr,nosuchagent"], "unknown agent"),
     (["--agents", "lqr"], "at least two agents"),
-    (["--tracks", "oval,nosuchtrack"], "unknown track"),
+    (["--tracks", "oval,nosuchtrack"], "unknown item 'nosuchtrack'"),
+    (["--tracks", "generated:2:seed=5"], "generated"),
     (["--races", "0"], ">= 1"),
     (["--laps", "0"], ">= 1"),
     (["--car", "nosuchcar"], "unknown car"),

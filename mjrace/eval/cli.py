@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+from pathlib import Path
 
 from mjrace.errors import MjraceError, UnknownNameError
 from mjrace.eval.backends import add_backend_args
@@ -75,7 +76,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated agent names or policy .zip files (default: the paper's five "
                    "methods)")
     t.add_argument("--tracks", type=_agents, default=("test-0", "test-1"),
-                   help="comma-separated tracks (default: test-0,test-1)")
+                   help="comma-separated tracks or track sets, as mjrace robustness takes them (names, "
+                   "groups such as test, TUM files, dir:PATH, generated:N:seed=S; generated tracks are "
+                   "written to OUT/tracks) (default: test-0,test-1)")
     t.add_argument("--races", type=int, default=20, help="races per pair and track (default 20)")
     t.add_argument("--pairs", choices=("agents", "methods"), default="agents",
                    help="agents: every pair of agents races; methods: agents named <method>-seed<k> "
@@ -229,6 +232,7 @@ def _tournament(args: argparse.Namespace) -> int:
     from mjrace.eval.tournament import (  # lazy: start-up time
         TournamentConfig,
         format_summary,
+        resolve_tracks,
         run_tournament,
     )
     from mjrace.task import assets  # lazy: start-up time
@@ -239,10 +243,9 @@ def _tournament(args: argparse.Namespace) -> int:
     if args.races < 1 or args.laps < 1:
         raise MjraceError("--races and --laps must be >= 1")
     assets.car(args.car)
-    for tr in args.tracks:
-        assets.track(tr)
+    tracks = resolve_tracks(args.tracks, Path(args.out) / "tracks")
     bcfg = backend_config(args)
-    cfg = TournamentConfig(agents=args.agents, tracks=args.tracks, races_per_pair=args.races,
+    cfg = TournamentConfig(agents=args.agents, tracks=tracks, races_per_pair=args.races,
                            laps=args.laps, car=args.car, seed=args.seed, workers=bcfg.workers or 1,
                            pairs=args.pairs, per_track=not args.races_over_set)
     with make_backend(bcfg) as backend:

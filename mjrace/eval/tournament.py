@@ -86,6 +86,20 @@ class TournamentConfig:
             raise ConfigError(f"tournament cpus_per_race must be > 0, got {self.cpus_per_race}")
 
 
+def resolve_tracks(items: tuple[str, ...] | list[str], folder: str | os.PathLike) -> tuple[str, ...]:
+    """Track arguments of a tournament from track-set items (:func:`mjrace.tracks.sets.track_set`:
+    registry names and groups, TUM files, ``dir:PATH``, ``generated:N:seed=S``): registry tracks
+    by name, files by path, generated tracks written once into ``folder`` (a TUM file each).
+    Every track is loaded here, so a bad name or file fails before any race."""
+    from mjrace.tracks.sets import track_set
+
+    entries = track_set(",".join(items))
+    out = Path(folder)
+    if any(e.arg is None for e in entries):
+        out.mkdir(parents=True, exist_ok=True)
+    return tuple(e.race_arg(out) for e in entries)
+
+
 def method_groups(agents: tuple[str, ...] | list[str]) -> dict[str, list[str]]:
     """The agents by method (``ours-seed1`` is ``ours``), each method's agents by seed, methods in
     the order they first appear."""

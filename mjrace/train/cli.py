@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import yaml
 
@@ -99,7 +100,8 @@ def _register_sweep(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--tournament-agents", type=_list, default=(),
                    help="further agents of the tournament, comma-separated (e.g. mcts-lqr)")
     w.add_argument("--tournament-tracks", type=_list, default=("test-0", "test-1"),
-                   help="tournament tracks (default test-0,test-1)")
+                   help="tournament tracks or track sets (as mjrace tournament --tracks, e.g. "
+                   "generated:8:seed=60000) (default test-0,test-1)")
     w.add_argument("--tournament-races", type=int, default=20, help="tournament races per pair and track (default 20)")
     w.add_argument("--tournament-pairs", choices=("agents", "methods"), default="agents",
                    help="agents: every pair of runs races; methods: every pair of methods, its races "
@@ -117,24 +119,23 @@ def _register_sweep(sub: argparse._SubParsersAction) -> None:
 
 def _sweep(args: argparse.Namespace) -> int:
     from mjrace.eval.backends import backend_config, make_backend, report_failures
-    from mjrace.eval.tournament import TournamentConfig
+    from mjrace.eval.tournament import TournamentConfig, resolve_tracks
     from mjrace.train.selection import SelectionConfig
     from mjrace.train.sweep import SweepConfig, run_sweep
 
     if args.select_races < 1 or args.tournament_races < 1 or args.laps < 1:
         raise ConfigError("--select-races, --tournament-races and --laps must be >= 1")
+    tracks: tuple[str, ...] = ()
     if args.tournament:
         from mjrace.eval.cli import _check_agents
-        from mjrace.task import assets  # lazy: start-up time
 
         _check_agents(args.tournament_agents)
-        for tr in args.tournament_tracks:
-            assets.track(tr)
+        tracks = resolve_tracks(args.tournament_tracks, Path(args.out) / args.tournament_out / "tracks")
     bcfg = backend_config(args)
     select = (SelectionConfig(tracks=args.select_tracks, opponent=args.select_opponent,
                               races_per_track=args.select_races, laps=args.laps, from_frac=args.select_from_frac,
                               every=args.select_every) if args.select else None)
-    tournament = (TournamentConfig(agents=args.tournament_agents, tracks=args.tournament_tracks,
+    tournament = (TournamentConfig(agents=args.tournament_agents, tracks=tracks,
                                    races_per_pair=args.tournament_races, laps=args.laps,
                                    pairs=args.tournament_pairs, per_track=not args.tournament_races_over_set)
                   if args.tournament else None)
