@@ -18,6 +18,17 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def project_hinted(curve, x: float, y: float, yaw: float | None, hint_s: float | None) -> tuple[float, float]:
+    """``(s, e)`` of ``(x, y)`` on ``curve`` (a :class:`~mjrace.tracks.Track` or a path with its
+    ``to_frenet`` and ``project_near``): without a hint a global search (on the branch running
+    along ``yaw`` where the curve crosses or nears itself), else scalar Newton steps from the
+    hint's arc length, which fall back to the search when they fail."""
+    if hint_s is None:
+        s, e = curve.to_frenet(np.array([x, y]), yaw=None if yaw is None else np.array(yaw))
+        return float(s), float(e)
+    return curve.project_near(x, y, hint_s)
+
+
 
 @dataclass(frozen=True)
 class FrenetTableConfig:

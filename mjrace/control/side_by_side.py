@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjrace.control.frenet import project_hinted
 from mjrace.errors import ConfigError
 
 
@@ -192,12 +193,7 @@ class SideBySide:
         return -(float(w_right) - half), float(w_left) - half
 
     def _project(self, track, j: int, x: float, y: float, yaw: float) -> tuple[float, float]:
-        hint = self._hints.get(j)
-        if hint is None:
-            s, e = track.to_frenet(np.array([x, y]), yaw=np.array(yaw))
-            s, e = float(s), float(e)
-        else:
-            s, e = track.project_near(x, y, hint)
+        s, e = project_hinted(track, x, y, yaw, self._hints.get(j))
         self._hints[j] = s
         return s, e
 
