@@ -242,3 +242,33 @@ def test_car_following_brakes_in_time_for_a_much_slower_car():
         assert lead_x - x > 1.2 * L  # never closer than the minimum gap
     with pytest.raises(ConfigError):
         CarFollowing(car, **args, brake_decel=0.0)
+
+
+def test_car_following_sees_a_leader_on_the_path_ahead_beside_the_own_heading():
+    """A car converging onto its reference (the racing line) from 0.8 m beside it, where a slower
+    car drives: in the own body frame the leader is beside (0.8 m > 1.2 widths), but it is on the
+    path ahead, so the speed request is capped; a leader off the path, or one alongside (less than
+    a car length ahead), is not followed."""
+    from mjrace.control.speed_control import CarFollowing
+    from mjrace.tracks import get_track
+
+    car, track = load_car("h2h"), get_track("oval")
+    f = CarFollowing(car, time_headway_s=0.3, gap_lengths=2.0, min_gap_lengths=1.2,
+                     range_lengths=6.0, lateral_widths=1.2)
+    L = float(car.length)
+
+    def at(s: float, e: float, v: float) -> list[float]:
+        x, y = track.to_cartesian(np.array(s), np.array(e))
+        return [float(x), float(y), float(track.heading(np.array(s))), v, 0.0, 0.0]
+
+    me, leader = at(5.0, -0.8, 15.0), at(5.0 + 1.6 * L, 0.0, 10.0)
+    on_line = lambda s: np.zeros(np.shape(s))  # noqa: E731  (the reference: e = 0)
+    beside_line = lambda s: np.full(np.shape(s), -0.8)  # noqa: E731  (the own lane)
+    assert f.cap(15.0, [me, leader], 0) == 15.0  # body frame only: beside, not followed
+    capped = f.cap(15.0, [me, leader], 0, track, on_line)
+    assert 0.0 < capped < 10.0
+    assert f.cap(15.0, [me, leader], 0, track, beside_line) == 15.0  # off the own path
+    alongside = at(5.0 + 0.5 * L, 0.0, 10.0)
+    assert f.cap(15.0, [me, alongside], 0, track, on_line) == 15.0
+    # the same on the next calls (the rival's projection kept as a hint)
+    assert f.cap(15.0, [me, leader], 0, track, on_line) == capped

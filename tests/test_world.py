@@ -322,3 +322,43 @@ def test_speed_limiter_holds_in_mujoco(world) -> None:
     p = world.cars[0]
     assert np.isfinite(traj).all() and not world.diverged
     assert (traj[-1, :, 3] > p.v_max).all() and (traj[:, :, 3] <= p.v_limit + 0.05).all()
+
+
+def test_a_wall_bounce_inside_one_control_step_counts(tmp_path) -> None:
+    """Contacts are kept from every physics step of a control step, not only from its final
+    state: an h2h car at 20 m/s grazing the wall of gen-cw-steep-2043 (the state recorded one
+    control step before, from an lqr lap) touches it in the middle physics steps and is clear of
+    it at the end. The race counts the contact; stepping one physics step at a time is what
+    ``mj_step(nstep=n)`` does, bit for bit."""
+    import gymnasium as gym
+
+    from mjrace.tracks import generate_track, write_tum
+
+    path = tmp_path / "gen-cw-steep-2043.csv"
+    write_tum(generate_track(2043, "cw", "steep", name="gen-cw-steep-2043"), path)
+    env = gym.make("mjrace/TimeTrial-v0", track=str(path)).unwrapped
+    env.reset(seed=0)
+    core = env.core
+    m, d = core.world.model, core.world.data
+    qpos = [36.03611561963758, 21.944064396275845, 0.09989224457978382, -0.8335138189610155, 0.0, 0.0,
+            0.5524986095919353]
+    qvel = [11.087737553513014, -16.77531212770182, 0.0, 0.0, 0.0, -0.9459943326464528]
+    d.qpos[:7], d.qvel[:6] = qpos, qvel  # the chassis free joint comes first
+    d.time = 12.32
+    mujoco.mj_forward(m, d)
+    ref = mujoco.MjData(m)  # the same step in one call, for the bitwise check
+    ref.qpos[:], ref.qvel[:], ref.time = d.qpos, d.qvel, d.time
+    u = np.array([[0.41134997683389163, -0.07449790735902816]])
+    core.world.set_inputs(u)
+    ref.ctrl[:] = d.ctrl
+    core.world.attach(ref)
+    core.world.advance()
+    mujoco.mj_step(m, ref, nstep=core.world.n_substeps)
+    assert np.array_equal(d.qpos, ref.qpos) and np.array_equal(d.qvel, ref.qvel)
+    walls = set(core.world.wall_geom_ids.tolist())
+    final = [p for p in d.contact.geom[: d.ncon].tolist() if walls & set(p)]
+    during = [p for p in core.world.step_contacts if walls & set(p)]
+    assert final == [] and during  # in contact during the step, clear of the wall at its end
+    wall, _ = core._contacts()
+    assert wall[0]
+    env.close()

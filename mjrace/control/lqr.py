@@ -97,7 +97,11 @@ class LQRConfig:
         follow_range_lengths: cars further ahead than this many car lengths (plus the headway)
             are not followed.
         follow_lateral_widths: a car ahead is in the own lane when its lateral offset in the own
-            body frame is within this many car widths.
+            body frame, or its offset from the followed reference where it is, is within this
+            many car widths. 2: at 1.2 (0.54 m for `h2h`) `lqr` closed at 5-8 m/s on a leader
+            braking 0.6-0.9 m beside its heading, both converging onto the racing line, and hit
+            it (11 rear-end contacts in 100 generated-track pair races against `mcts-lqr`, which
+            was pushed into the walls: 14 contacts); at 2, 1 and 3.
         follow_brake_fraction: behind a slower car the speed request is never more than the
             speed from which braking at this fraction of the rear tire's peak force over the
             mass ``D_r / m`` (the car brakes on its rear wheels) comes down to the leader's
@@ -128,7 +132,7 @@ class LQRConfig:
     follow_gap_lengths: float = 2.0
     follow_min_gap_lengths: float = 1.2
     follow_range_lengths: float = 6.0
-    follow_lateral_widths: float = 1.2
+    follow_lateral_widths: float = 2.0
     follow_brake_fraction: float = 0.5
 
     def __post_init__(self) -> None:
@@ -387,7 +391,7 @@ class LQRAgent:
         delta = d_per_k * err.kappa - float(K @ x)
         delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         steer = delta / float(self.car.delta_max)
-        v_ref = self._follow.cap(max(err.v_ref * scfg.speed_factor, scfg.min_speed),
-                                 observation.states, observation.index)
+        v_ref = self._follow.cap(max(err.v_ref * scfg.speed_factor, scfg.min_speed), observation.states,
+                                 observation.index, self.ref.track, self._reference_offsets(path, target))
         throttle = self._rear.cap(self.speed.throttle(vx, v_ref), vx, float(st[4]), float(st[5]))
         return clip_action([throttle, steer])

@@ -8,10 +8,12 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from mjrace.control.frenet import project_hinted
 from mjrace.errors import ConfigError
 from mjrace.vehicle.tire import curriculum_tire, peak_slip
 
@@ -142,7 +144,12 @@ class CarFollowing:
     A tracker that only follows its reference drives into a car on it. Another car counts as
     ahead when it is in front within ``range_lengths`` car lengths plus ``time_headway_s`` of
     the own speed plus the distance it takes to brake to the leader's speed, and overlaps the
-    own lane: its lateral offset in the own body frame is within ``lateral_widths`` car widths.
+    own lane: its lateral offset in the own body frame is within ``lateral_widths`` car widths,
+    or, given the track and the followed reference, its centerline offset is that close to the
+    reference's offset where it is (it is on the path the car is about to drive: a car
+    converging onto the racing line from 0.8 m beside it, where the leader drove, saw the leader
+    beside its heading until a car length before the contact); a car less than a length ahead is
+    alongside, the side-by-side guard's case, and counts only by the body-frame test.
     The speed request then falls linearly from the leader's own forward speed at the desired
     gap (``gap_lengths`` car lengths plus ``time_headway_s`` of speed) to 0 at
     ``min_gap_lengths`` car lengths, measured between the cars' centres, and is never more than
@@ -165,13 +172,37 @@ class CarFollowing:
         self.min_gap = min_gap_lengths * length
         self.range = range_lengths * length
         self.lateral = lateral_widths * width
+        self.length = length
         self.brake = float(brake_decel)
+        # the rivals' centerline arc lengths and the call that found them (a hint from an
+        # earlier call than the last one is stale: a global search instead)
+        self._hints: dict[int, tuple[float, int]] = {}
+        self._calls = 0
 
-    def cap(self, v_ref: float, states, index: int) -> float:
+    def _project(self, track, j: int, state) -> tuple[float, float]:
+        """Car ``j``'s centerline ``(s, e)``, from its hint of the last call when there is one."""
+        hint = self._hints.get(j)
+        s_j, e_j = project_hinted(track, float(state[0]), float(state[1]), float(state[2]),
+                                  hint[0] if hint is not None and hint[1] >= self._calls - 1 else None)
+        self._hints[j] = (s_j, self._calls)
+        return s_j, e_j
+
+    def _on_path(self, track, reference, reach: float, states, index: int, j: int) -> bool:
+        """Whether car ``j`` is ahead of car ``index`` along the track, more than a car length
+        and at most ``reach``, and within ``lateral`` of the reference's offset where it is."""
+        s_own, _ = self._project(track, index, states[index])
+        s_j, e_j = self._project(track, j, states[j])
+        ds = (s_j - s_own) % float(track.length)
+        return self.length < ds <= reach and abs(e_j - float(reference(np.array([s_j]))[0])) <= self.lateral
+
+    def cap(self, v_ref: float, states, index: int, track=None,
+            reference: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
         """``v_ref`` capped behind the nearest car ahead in the own lane (``states``: every car's
-        ``x, y, yaw, vx, vy, omega``)."""
+        ``x, y, yaw, vx, vy, omega``; ``track`` and ``reference``, the followed reference's
+        centerline offsets at centerline arc lengths, to see a car on the path ahead too)."""
         if not self.enabled or len(states) < 2:
             return v_ref
+        self._calls += 1
         x, y, yaw, vx = (float(v) for v in states[index][:4])
         c, s = math.cos(yaw), math.sin(yaw)
         v_own = max(vx, 0.0)
@@ -183,8 +214,11 @@ class CarFollowing:
                 continue
             dx, dy = float(other[0]) - x, float(other[1]) - y
             ahead, side = c * dx + s * dy, -s * dx + c * dy
-            if ahead <= 0.0 or ahead > reach or abs(side) > self.lateral:
+            if ahead <= 0.0 or ahead > reach:
                 continue
+            if abs(side) > self.lateral and (reference is None or ahead <= self.length
+                                             or not self._on_path(track, reference, reach, states, index, j)):
+                continue  # beside (not a car length ahead: the side-by-side guard's), or off the path
             # the leader's speed along the own heading
             yaw_j, vx_j, vy_j = float(other[2]), float(other[3]), float(other[4])
             v_lead = max(vx_j * math.cos(yaw_j - yaw) - vy_j * math.sin(yaw_j - yaw), 0.0)

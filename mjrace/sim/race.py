@@ -8,7 +8,8 @@ control step with :meth:`Race.update` and keeps, per car:
 * checkpoint crossings (checkpoints every ``checkpoint_spacing_m`` from the start line), laps and
   lap times, the finishing time and order;
 * collision *events* (a contact that starts; a contact lasting many steps counts once) with a wall
-  and with another car, and rear-end attribution: when car *i* touches car *j* while *j* is ahead
+  and with another car, from the contacts of every physics step of the control step
+  (:attr:`~mjrace.sim.world.World.step_contacts`), and rear-end attribution: when car *i* touches car *j* while *j* is ahead
   of *i* (in progress and in *i*'s forward cone), *i* hit *j* from behind;
 * off-track, wrong-way and stuck detection;
 * illegal lane changes (:mod:`mjrace.sim.lane_rule`).

@@ -164,6 +164,9 @@ class World:
         #: other MjData given this world's tire forces (:meth:`attach`), by ``id()``
         self._attached: dict[int, tuple[cb.AnyTireForces, weakref.finalize]] = {}
         self.last_actions = np.zeros((self.n_cars, 2))
+        #: ``[geom1, geom2]`` of every contact of every physics step of the last
+        #: :meth:`advance` (a pair in contact over several steps repeats)
+        self.step_contacts: list[list[int]] = []
         self.diverged = False
         self.diverge_reason = ""
         self.np_random = np.random.default_rng()
@@ -417,6 +420,7 @@ class World:
                 d.qvel[b : b + 3] = fwd
         self.last_actions[:] = 0.0  # mj_resetData zeroed ctrl, the cars' inputs
         self._wheel_angle_list = [0.0] * self.n_cars
+        self.step_contacts = []
         self.diverged = False
         self.diverge_reason = ""
         if self._road is not None:
@@ -513,7 +517,18 @@ class World:
             self._road.place(d)
         warning = d.warning.number
         before = warning.tolist()
-        mujoco.mj_step(self.model, d, nstep=n)
+        # One physics step at a time, keeping every step's contacts: a car that bounces off a
+        # wall (or another car) inside a control step and is clear of it at the end is in
+        # contact in no control step's final state (a 19 m/s graze of a wall lasts ~10 ms, two
+        # 5 ms steps). The same steps as mj_step(nstep=n), bit for bit.
+        pairs: list[list[int]] = []
+        m = self.model
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+            nc = d.ncon
+            if nc:
+                pairs += d.contact.geom[:nc].tolist()
+        self.step_contacts = pairs
         # mj_step checks the state it starts from; these check the one it ends on (NaN, inf or
         # beyond mjMAXVAL: the same test, as warnings, for ~0.5 us instead of ~10 us of numpy)
         mujoco.mj_checkPos(self.model, d)

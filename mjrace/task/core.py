@@ -296,26 +296,25 @@ class RaceCore:
 
     # ------------------------------------------------------------------ pieces
     def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(wall (n,), cars (n, n))``: which cars touch a wall, which touch each other now.
+        """``(wall (n,), cars (n, n))``: which cars touched a wall, which touched each other in
+        any physics step of the last control step (:attr:`~mjrace.sim.world.World.step_contacts`).
 
-        A plain loop over the few active contacts (Python lists of the geom classes, cached at
-        build): cheaper than a dozen small numpy operations at every control step.
+        A plain loop over the few contacts (Python lists of the geom classes, cached at build):
+        cheaper than a dozen small numpy operations at every control step.
         """
         n = self.n_cars
         wall = np.zeros(n, dtype=bool)
         cars = np.zeros((n, n), dtype=bool)
-        ncon = self.data.ncon
-        if ncon:
-            car_of, is_wall = self._geom_car_list, self._geom_wall_list
-            for g1, g2 in self.data.contact.geom[:ncon].tolist():
-                c1, c2 = car_of[g1], car_of[g2]
-                if c1 >= 0:
-                    if c2 >= 0:
-                        cars[c1, c2] = cars[c2, c1] = True
-                    elif is_wall[g2]:
-                        wall[c1] = True
-                elif c2 >= 0 and is_wall[g1]:
-                    wall[c2] = True
+        car_of, is_wall = self._geom_car_list, self._geom_wall_list
+        for g1, g2 in self.world.step_contacts:
+            c1, c2 = car_of[g1], car_of[g2]
+            if c1 >= 0:
+                if c2 >= 0:
+                    cars[c1, c2] = cars[c2, c1] = True
+                elif is_wall[g2]:
+                    wall[c1] = True
+            elif c2 >= 0 and is_wall[g1]:
+                wall[c2] = True
         return wall, cars
 
     # ------------------------------------------------------------------ info
