@@ -41,7 +41,7 @@ CASES = [
     (["race", "--json", "{d}/no-dir/out.json"], "does not exist"),
     (["tournament", "--agents", "lqr", "--out", "{d}/t"], "at least two agents"),
     (["tournament", "--agents", "lqr,pure-pursuit", "--races", "0", "--out", "{d}/t"], "must be >= 1"),
-    (["tournament", "--agents", "lqr,pure-pursuit", "--tracks", "nowhere", "--out", "{d}/t"], "unknown track"),
+    (["tournament", "--agents", "lqr,pure-pursuit", "--tracks", "nowhere", "--out", "{d}/t"], "unknown item 'nowhere'"),
     (["robustness", "--tracks", "nowhere", "--out", "{d}/t"], "track set 'nowhere': unknown item"),
     (["robustness", "--tracks", "generated:10:seed=0", "--out", "{d}/t"], "overlap the training seeds"),
     (["robustness", "--tracks", "dir:{d}", "--out", "{d}/t"], "not a number"),

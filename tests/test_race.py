@@ -111,6 +111,25 @@ def test_collisions_are_events_not_steps(oval):
     assert race.records[1].wall_collisions == 0
 
 
+@pytest.mark.parametrize("merge_s, expected", [(0.1, 1), (0.0, 2)])
+def test_a_bounce_back_within_the_merge_time_is_the_same_collision(oval, merge_s, expected):
+    """A graze that touches, clears for one control step and touches again (contacts 40 ms apart)
+    is one wall collision and one car collision with ``contact_merge_s`` = 0.1, two without."""
+    race = Race(oval, 2, RaceConfig(random_start_side=False, contact_merge_s=merge_s))
+    race.reset(_states_at(oval, [0.0, 0.0], [1.5, -1.5]))
+    s = np.array([0.0, 0.0])
+    wall = np.array([True, False])
+    cars = np.array([[False, True], [True, False]])
+    for k in range(12):
+        s = s + 0.2
+        on = k in (3, 5)
+        race.update(_states_at(oval, s, [1.5, -1.5]), 0.02, wall & on, cars & on)
+    assert race.records[0].wall_collisions == expected and race.records[1].wall_collisions == 0
+    assert race.records[0].opponent_collisions == expected == race.records[1].opponent_collisions
+    with pytest.raises(ConfigError, match="contact_merge_s"):
+        RaceConfig(contact_merge_s=-1.0)
+
+
 def test_rear_end_attribution(oval):
     race = Race(oval, 2, RaceConfig(random_start_side=False))
     # car 1 directly behind car 0 in the same lane, then they touch

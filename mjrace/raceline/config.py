@@ -26,7 +26,13 @@ class RacelineConfig:
             then corners at ~0.25 rad of body slip, its rear corner 0.11 m out): it kept
             gen-cw-steep-7011 clean alone, but pairs and `pure-pursuit` were no better (48 and
             49 of 50 against 49 and 50) and the default race's `mcts-lqr` touched a wall in
-            traffic, so the margin stays 0.3 (results/robustness/*-margin04).
+            traffic, so the margin stayed 0.3 (results/robustness/*-margin04). Those counts read
+            the contacts of a control step's final state only; counted in every physics step
+            (2026-12-20), `lqr` and `mcts-lqr` alone touched gen-cw-steep-2043's wall once a lap
+            at 0.3 m, where the line runs 0.15 m beside the car's half-width and the car corners
+            at 0.18 rad of body slip, 0.13 m outside the line. 0.5 (0.25 m beside the half-width):
+            0 contacts alone on the 50 generated tracks, `pure-pursuit` 1 a lap on 2043 (0.4:
+            2043 and 2027 3-4 a lap). `formula`'s margin is set by its length either way.
         width_margin_length_frac: the margin is at least this fraction of the car's length: a
             long car's corners swing out further at a given yaw error (a 4.7 m car at 0.05 rad
             by 0.12 m), so 0.2 m is too little for a full-size car at 35 m/s. With 0.1 (0.235 m
@@ -92,7 +98,7 @@ class RacelineConfig:
     target_points: int = 1500
     min_step_m: float = 0.25
     max_step_m: float = 3.0
-    width_margin_m: float = 0.3
+    width_margin_m: float = 0.5
     width_margin_length_frac: float = 0.15
     boundary_tolerance_m: float = 0.0
     max_iterations: int = 20

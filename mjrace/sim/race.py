@@ -73,6 +73,10 @@ class RaceConfig:
         rear_end_cone_deg: half-angle of the forward cone in which the other car must be for a
             contact to count as hitting it from behind.
         end_on_wall_collision: end a car's episode at its first wall collision.
+        contact_merge_s: a contact that starts within this long after the last control step in
+            which the same car touched a wall (or the same two cars touched) is the same
+            collision: a car grazing a wall bounces off and back within 2-3 control steps
+            (contacts 40 ms apart at the same place), one collision counted twice.
         finish_all: after the winner finishes, keep racing until every car finishes (otherwise the
             race ends with the winner).
         finished_keep_driving: a car that has completed its laps keeps being driven by its agent
@@ -107,6 +111,7 @@ class RaceConfig:
     stall_progress_m: float = 2.0
     rear_end_cone_deg: float = 45.0
     end_on_wall_collision: bool = False
+    contact_merge_s: float = 0.1
     finish_all: bool = True
     finished_keep_driving: bool = True
     finished_stop_speed_mps: float = 0.5
@@ -128,6 +133,8 @@ class RaceConfig:
             )
         if self.max_time_s <= 0:
             raise ConfigError(f"RaceConfig.max_time_s must be positive, got {self.max_time_s}")
+        if not self.contact_merge_s >= 0:
+            raise ConfigError(f"RaceConfig.contact_merge_s must be >= 0, got {self.contact_merge_s}")
         if self.lane_rule_lanes < 1:
             raise ConfigError(f"RaceConfig.lane_rule_lanes must be >= 1, got {self.lane_rule_lanes}")
 
@@ -224,6 +231,9 @@ class Race:
         self.time = 0.0
         self._wall_contact = np.zeros(n_cars, dtype=bool)
         self._car_contact = np.zeros((n_cars, n_cars), dtype=bool)
+        # time of the last control step in contact (a wall per car, each pair of cars)
+        self._wall_last_t = np.full(n_cars, -np.inf)
+        self._car_last_t = np.full((n_cars, n_cars), -np.inf)
         self.finish_order: list[int] = []
         self.lane_rule = self._make_lane_rule()
         self.reset()
@@ -269,6 +279,8 @@ class Race:
         self.records = [CarRecord() for _ in range(self.n_cars)]
         self._wall_contact[:] = False
         self._car_contact[:] = False
+        self._wall_last_t[:] = -np.inf
+        self._car_last_t[:] = -np.inf
         self.finish_order = []
         cfg = self.config
         if self.lane_rule.params != (cfg.lane_rule_lanes, cfg.lane_rule_straight_kappa, cfg.lane_rule_range_m):
@@ -383,11 +395,14 @@ class Race:
                     self._end(rec, EndReason.OFF_TRACK)
         # collision events (rising edges)
         wall_contact = np.asarray(wall_contact, dtype=bool)
-        new_wall = wall_contact & ~self._wall_contact
+        merge = t - cfg.contact_merge_s
+        new_wall = wall_contact & ~self._wall_contact & (self._wall_last_t < merge)
         self._wall_contact = wall_contact.copy()
+        self._wall_last_t[wall_contact] = t
         car_contact = np.asarray(car_contact, dtype=bool)
-        new_car = car_contact & ~self._car_contact
+        new_car = car_contact & ~self._car_contact & (self._car_last_t < merge)
         self._car_contact = car_contact.copy()
+        self._car_last_t[car_contact] = t
         for i, rec in enumerate(self.records):
             if new_wall[i] and racing[i]:
                 rec.wall_collisions += 1
