@@ -138,33 +138,3 @@ def test_bad_merge_settings_are_rejected():
                 {"clear_widths": -1.0}):
         with pytest.raises(ConfigError):
             GridMergeConfig(**bad)
-
-
-def test_a_merge_after_a_hold_waits_where_it_would_brake_hard(far_line_track):
-    """Once the rival is clear, the merge starts only where its path's speed at the car is at most
-    ``max_start_slowdown_mps`` below the car's speed; until then the car keeps its lane, trying
-    again every ``retry_s``. A held lane that the racing line crosses merges (it is not dropped
-    as "on the line": the car may cross the line at an angle)."""
-    core, ref = _ref(far_line_track)
-    states = core.world.car_states().copy()
-    merge = GridMerge(GridMergeConfig(retry_s=0.2))
-    path, hold = merge.step(ref, core.car, states, 0, None, time=0.0)
-    assert path is None and hold is not None  # car 1 alongside on the merge side
-    s, _ = core.track.to_frenet(states[0][:2])
-    states[1, :2] = core.track.to_cartesian(float(s) + 10.0, -1.5)  # car 1 pulls clear
-    states[0, 3] = 30.0  # faster than any merge path's profile (v_max 20 m/s) where the car is
-    assert merge.step(ref, core.car, states, 0, None, time=1.0) == (None, hold)
-    assert merge._retry_at == pytest.approx(1.2)
-    assert merge.step(ref, core.car, states, 0, None, time=1.1) == (None, hold)  # no new try yet
-    states[0, 3] = 12.0
-    path, hold2 = merge.step(ref, core.car, states, 0, None, time=1.3)
-    assert hold2 is None and path is not None
-    assert path.speed_ahead(float(s), 0.0, 1) >= 12.0 - GridMergeConfig().max_start_slowdown_mps
-    # a held lane on the racing line itself: a merge, not the end of it
-    crossing = GridMerge(GridMergeConfig())
-    states = core.world.car_states().copy()
-    assert crossing.step(ref, core.car, states, 0, None)[1] is not None  # holding
-    states[0, :2] = core.track.to_cartesian(float(s), float(core.raceline.offset_at(float(s))))
-    states[1, :2] = core.track.to_cartesian(float(s) + 10.0, -1.5)
-    path, hold = crossing.step(ref, core.car, states, 0, None, time=0.5)
-    assert path is not None and hold is None

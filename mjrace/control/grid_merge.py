@@ -48,14 +48,6 @@ class GridMergeConfig:
             behind the car's centre (along the car's heading) is alongside.
         clear_widths: a rival alongside blocks the merge when it is on the side the merge
             moves to, within the lateral distance still to go plus this many car widths.
-        max_start_slowdown_mps: a merge after a hold starts only where the merge path's speed
-            profile at the car is at most this much below the car's speed; elsewhere the car
-            keeps its lane and tries again every ``retry_s``. A merge begun at 20 m/s at a
-            bend's entry (the path leaves along the car's heading, so it bends tighter than the
-            line) asked for 11.3 m/s at once: full braking with the wheel turned, a spin into
-            the wall (gen-cw-steep-9007).
-        retry_s: seconds between two tries of a merge that was not possible (each builds a
-            path: ~20 ms on a 300 m track).
         path: grid, grip fractions and margins of the merge path.
     """
 
@@ -68,16 +60,13 @@ class GridMergeConfig:
     max_hold_lengths: float = 30.0
     alongside_lengths: float = 1.5
     clear_widths: float = 1.5
-    max_start_slowdown_mps: float = 2.0
-    retry_s: float = 0.2
     path: OffsetPathConfig = field(default_factory=OffsetPathConfig)
 
     def __post_init__(self) -> None:
         for name in ("slope", "radius_turning_radii", "lateral_accel_fraction"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"GridMergeConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("alongside_lengths", "clear_widths", "min_offset_m", "max_hold_lengths",
-                     "max_start_slowdown_mps", "retry_s"):
+        for name in ("alongside_lengths", "clear_widths", "min_offset_m", "max_hold_lengths"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"GridMergeConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 < self.max_track_fraction < 0.5:
@@ -116,7 +105,6 @@ class GridMerge:
         self._pending = config.enabled
         self._end = 0.0
         self._hold_from: float | None = None  # centerline s where the hold began
-        self._retry_at = -math.inf  # time of the next try of a merge found too fast to start
 
     @staticmethod
     def _off_line(ref, state) -> tuple[float, float, float]:
@@ -135,8 +123,7 @@ class GridMerge:
         self.path = merge_path(ref.track, car, ref.raceline, s, d0, length, c.path, yaw=yaw)
         self._end = (s + length) % L
 
-    def step(self, ref, car, states, index: int, target,
-             time: float = 0.0) -> tuple[OffsetPath | None, float | None]:
+    def step(self, ref, car, states, index: int, target) -> tuple[OffsetPath | None, float | None]:
         """``(path, hold)`` for this control step: the merge path to follow, or the centerline
         offset of the lane to hold, or neither (the merge is over, or there is none).
 
@@ -156,9 +143,9 @@ class GridMerge:
         if self.path is not None and (s - self._end) % L < 0.5 * L:
             self.cancel()  # past the end of the blend
             return None, None
-        if abs(d_now) < self.config.min_offset_m and self.path is None and self.hold is None:
-            self.cancel()  # on the line already (a held lane crossing the line merges instead: it
-            return None, None  # may cross it at an angle, and full lock there spun the car)
+        if abs(d_now) < self.config.min_offset_m and self.path is None:
+            self.cancel()  # on the line already
+            return None, None
         held = 0.0 if self._hold_from is None else (float(s) - self._hold_from) % L
         if held < self.config.max_hold_lengths * float(car.length) and blocks_merge(car, states, index, d_now, self.config):
             self._pending = False
@@ -167,20 +154,9 @@ class GridMerge:
                 self.hold, self._hold_from = float(e), float(s)
             return None, self.hold
         if self._pending or self.hold is not None:
-            speed = float(states[index][3])
-            if self.hold is not None:
-                if time < self._retry_at:
-                    return None, self.hold
-                self._start(ref, car, float(s), d_now, speed, float(states[index][2]))
-                assert self.path is not None
-                if self.path.speed_ahead(float(s), 0.0, 1) < speed - self.config.max_start_slowdown_mps:
-                    self.path = None  # it would brake hard where the car is: keep the lane
-                    self._retry_at = time + self.config.retry_s
-                    return None, self.hold
-            else:
-                self._start(ref, car, float(s), d_now, speed, float(states[index][2]))
             self._pending = False
             self.hold = None
+            self._start(ref, car, float(s), d_now, float(states[index][3]), float(states[index][2]))
         return self.path, None
 
     def rejoin(self, ref, car, state) -> OffsetPath | None:
@@ -204,7 +180,7 @@ class GridMerge:
         if observation.path is not None:
             self.cancel()
             return observation.path, None
-        return self.step(ref, car, observation.states, observation.index, observation.target, observation.time)
+        return self.step(ref, car, observation.states, observation.index, observation.target)
 
     def cancel(self) -> None:
         """The merge is over (a planner's lane or path takes over, or the car is on the line)."""
@@ -212,4 +188,3 @@ class GridMerge:
         self.path = None
         self.hold = None
         self._hold_from = None
-        self._retry_at = -math.inf
