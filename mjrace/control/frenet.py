@@ -18,6 +18,12 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def fresh_hint(hint: tuple[float, int] | None, step: int) -> float | None:
+    """The arc length of a projection hint ``(s, step it was found at)`` when it is from control
+    step ``step`` or the one before, else ``None`` (older hints are stale: a global search)."""
+    return hint[0] if hint is not None and hint[1] >= step - 1 else None
+
+
 def project_hinted(curve, x: float, y: float, yaw: float | None, hint_s: float | None) -> tuple[float, float]:
     """``(s, e)`` of ``(x, y)`` on ``curve`` (a :class:`~mjrace.tracks.Track` or a path with its
     ``to_frenet`` and ``project_near``): without a hint a global search (on the branch running

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjrace.control.frenet import project_hinted, wrap_angle
+from mjrace.control.frenet import fresh_hint, project_hinted, wrap_angle
 from mjrace.errors import ConfigError
 
 
@@ -262,8 +262,7 @@ class ReferencePath:
         control step or the previous one; on the branch running along ``yaw`` where the curve
         crosses or nears itself), else scalar Newton steps from it
         (:meth:`~mjrace.tracks.Track.project_near`, which falls back to the search)."""
-        hint_s = hint[0] if hint is not None and hint[1] >= self._step - 1 else None
-        return project_hinted(curve, float(xy[0]), float(xy[1]), yaw, hint_s)
+        return project_hinted(curve, float(xy[0]), float(xy[1]), yaw, fresh_hint(hint, self._step))
 
     def project_path(self, xy: np.ndarray, yaw: float | None = None) -> tuple[float, float]:
         """``(s, e)`` of ``xy`` on the followed path, keeping a hint for the next call."""

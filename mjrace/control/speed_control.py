@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjrace.control.frenet import project_hinted
+from mjrace.control.frenet import fresh_hint, project_hinted
 from mjrace.errors import ConfigError
 from mjrace.vehicle.tire import curriculum_tire, peak_slip
 
@@ -181,9 +181,8 @@ class CarFollowing:
 
     def _project(self, track, j: int, state) -> tuple[float, float]:
         """Car ``j``'s centerline ``(s, e)``, from its hint of the last call when there is one."""
-        hint = self._hints.get(j)
         s_j, e_j = project_hinted(track, float(state[0]), float(state[1]), float(state[2]),
-                                  hint[0] if hint is not None and hint[1] >= self._calls - 1 else None)
+                                  fresh_hint(self._hints.get(j), self._calls))
         self._hints[j] = (s_j, self._calls)
         return s_j, e_j
 

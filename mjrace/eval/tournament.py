@@ -125,12 +125,12 @@ def schedule(cfg: TournamentConfig) -> list[dict[str, Any]]:
     else:
         pairs = [(a, b, [a], [b]) for a, b in itertools.combinations(cfg.agents, 2)]
     races = []
-    for track0 in cfg.tracks if cfg.per_track else ("",):
+    for track0 in cfg.tracks if cfg.per_track else (None,):
         for a, b, ga, gb in pairs:
+            n_comb = len(ga) * len(gb)
             for k in range(cfg.races_per_pair):
                 j = k // 2  # both sides of one start in consecutive races
-                n_comb = len(ga) * len(gb)
-                if track0:
+                if track0 is not None:
                     track, c = track0, j % n_comb  # the seed combination of this start
                 else:  # the tracks in turn; the combinations too, one on after each full round of
                     # (track, combination) pairs, so that no combination keeps to one track
