@@ -373,3 +373,74 @@ def test_mcts_lqr_plans_around_a_near_rival_and_keeps_the_line_otherwise(s_ego, 
             assert off_line > 0.5
         else:
             assert off_line < 0.05
+
+
+@pytest.mark.parametrize("rival_dt, beside", [(5.0, False), (0.0, True)])
+def test_mcts_lqr_keeps_the_racing_line_unless_the_rival_is_beside(rival_dt, beside, car, test0):
+    # A plan in the racing line's lanes with a rival in it: where the rival passes the
+    # planned checkpoints 5 s later the path is the racing line itself; where it is predicted
+    # beside (same time, the next lane) the path keeps to the lane centres, a staircase around
+    # the line (the old rule everywhere a rival was in the plan: on a wide circuit it held
+    # mcts-lqr at 12-15 m/s).
+    from mjrace.planner.high_level import Plan
+    from mjrace.planner.state import PlayerState
+
+    track, raceline = test0
+    agent = make_agent("mcts-lqr")
+    agent.reset(AgentContext(track=track, car=car, raceline=raceline, n_cars=2), seed=0)
+    s0 = 100.0
+    states = np.array([_state(track, s0, float(raceline.offset_at(s0)), 10.0),
+                       _state(track, s0 - 40.0, 0.0, 10.0)])
+    states[0, 2] = agent._raceline_path.at(s0)[1]
+    agent.act(AgentObservation(states=states, index=0, time=2.0))  # the agent's car place
+    g = agent.planner.game
+    k0 = int(np.searchsorted(g.checkpoint_s, s0, side="right")) - 1
+    b = g.speed_bin(10.0)
+    ego = [PlayerState(k, int(g.optimal_lane[k % g.K]), b, float(k - k0)) for k in range(k0, k0 + 8)]
+    opp = [PlayerState(st.k, min(st.lane + 1, g.L - 1) if st.lane < g.L - 1 else st.lane - 1, b,
+                       st.time + rival_dt) for st in ego]
+    plan = Plan(ego=ego, opponent=opp, targets=np.zeros((len(ego) - 1, 2)), search=None)
+    path = agent._plan_path(plan, 10.0)
+    s_knots = np.array([float(g.S(st.k)) for st in ego[2:-1]])
+    dev = np.abs(np.interp(s_knots, path.s, path.e) - np.interp(s_knots, agent._raceline_path.s,
+                                                                 agent._raceline_path.e))
+    if beside:
+        lane_gap = np.abs(np.array([g.lane_offsets[st.k % g.K, st.lane] for st in ego[2:-1]])
+                          - raceline.offset_at(s_knots))
+        assert dev.max() > 0.05 and lane_gap.max() > 0.05
+    else:
+        assert path is agent._raceline_path or dev.max() < 1e-6
+
+
+def _plan(bins_ego, opponent=True):
+    from mjrace.planner.high_level import Plan
+    from mjrace.planner.state import PlayerState
+
+    ego = [PlayerState(k, 2, b, float(k)) for k, b in enumerate(bins_ego)]
+    opp = [PlayerState(k, 0, 3, float(k) + 5.0) for k in range(len(bins_ego))] if opponent else []
+    return Plan(ego=ego, opponent=opp, targets=np.zeros((len(ego) - 1, 2)), search=None)
+
+
+@pytest.mark.parametrize("mode, bins, capped", [
+    ("slowdown", [5, 5, 6], False),  # keeps its bin: the game cannot say "faster within it"
+    ("slowdown", [5, 6, 6], False),
+    ("slowdown", [5, 3, 3], True),   # asks the car to slow down: the bin's top caps it
+    ("always", [5, 5, 6], True),
+    ("never", [5, 3, 3], False),
+])
+def test_plan_speed_cap_modes(mode, bins, capped, car, test0):
+    track, raceline = test0
+    agent = make_agent("mcts-lqr", plan_speed_cap=mode)
+    agent.reset(AgentContext(track=track, car=car, raceline=raceline, n_cars=2), seed=0)
+    cap = agent._speed_cap(_plan(bins))
+    g = agent.planner.game
+    if capped:
+        assert cap == pytest.approx(float(g.bin_hi[bins[1]]))
+    else:
+        assert math.isnan(cap)
+    assert math.isnan(agent._speed_cap(_plan(bins, opponent=False)))  # alone: never capped
+
+
+def test_plan_speed_cap_rejects_an_unknown_mode():
+    with pytest.raises(ConfigError, match="plan_speed_cap"):
+        make_agent("mcts-lqr", plan_speed_cap="sometimes")

@@ -272,3 +272,44 @@ def test_car_following_sees_a_leader_on_the_path_ahead_beside_the_own_heading():
     assert f.cap(15.0, [me, alongside], 0, track, on_line) == 15.0
     # the same on the next calls (the rival's projection kept as a hint)
     assert f.cap(15.0, [me, leader], 0, track, on_line) == capped
+
+
+def test_car_following_lets_a_racing_leader_go_and_brakes_for_a_slow_one():
+    """A leader 30 m ahead along the oval, through a bend: the braking distance to its speed is
+    kept only when it drives (along the track) slower than ``racing_fraction`` of the
+    reference's speed where it is; a racing leader is followed by the gap band alone."""
+    from mjrace.control.speed_control import CarFollowing
+    from mjrace.tracks import get_track
+
+    car, track = load_car("h2h"), get_track("oval")
+    a = 2.0
+    args = dict(time_headway_s=0.3, gap_lengths=2.0, min_gap_lengths=1.2, range_lengths=6.0,
+                lateral_widths=1.2, brake_decel=a)
+    L = float(car.length)
+
+    def at(s: float, v: float) -> list[float]:
+        x, y = track.to_cartesian(np.array(s), np.array(0.0))
+        return [float(x), float(y), float(track.heading(np.array(s))), v, 0.0, 0.0]
+
+    s0, ds, v_lead = 40.0, 30.0, 8.0
+    me, leader = at(s0, 15.0), at(s0 + ds, v_lead)
+    on_line = lambda s: np.zeros(np.shape(s))  # noqa: E731
+    dpsi = float(track.heading(np.array(s0 + ds)) - track.heading(np.array(s0)))
+    assert abs(math.cos(dpsi)) < 0.8  # a real bend between the cars
+    plain = CarFollowing(car, **args).cap(15.0, [me, leader], 0, track, on_line)
+    assert plain < 12.0  # braking distance to its speed along the own heading
+    racing = CarFollowing(car, **args, racing_fraction=0.9)
+    # without a reference speed: as before
+    assert racing.cap(15.0, [me, leader], 0, track, on_line) == pytest.approx(plain)
+    # at the reference's own speed where it is: racing, not braked for
+    assert racing.cap(15.0, [me, leader], 0, track, on_line, lambda s: v_lead) == 15.0
+    # at half of it: slow, braked for as before
+    assert racing.cap(15.0, [me, leader], 0, track, on_line, lambda s: 2 * v_lead) == pytest.approx(plain)
+    # close behind a racing leader the gap band still applies
+    fresh = CarFollowing(car, **args, racing_fraction=0.9)  # (no projection hint from 30 m on)
+    near = at(s0 + 1.6 * L, v_lead)
+    assert fresh.cap(15.0, [me, near], 0, track, on_line, lambda s: v_lead) < v_lead
+    with pytest.raises(ConfigError, match="follow_racing_fraction"):
+        from mjrace.control.lqr import LQRConfig
+
+        LQRConfig(follow_racing_fraction=0.0)

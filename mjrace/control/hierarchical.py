@@ -42,6 +42,10 @@ TRACKERS: dict[str, Callable[[], Agent]] = {
 }
 
 
+#: When a plan's speed caps the tracker (:attr:`HierarchicalConfig.plan_speed_cap`).
+PLAN_SPEED_CAPS = ("slowdown", "always", "never")
+
+
 @dataclass(frozen=True)
 class HierarchicalConfig:
     """Settings of a planner + tracker agent.
@@ -53,7 +57,16 @@ class HierarchicalConfig:
         checkpoint_spacing_m: checkpoint spacing when the race does not provide its own.
         iterations: MCTS iterations per decision.
         follow_raceline_in_optimal_lane: when the plan keeps to the lane the racing line crosses,
-            track the racing line itself instead of that lane's centre.
+            track the racing line itself instead of that lane's centre, except beside the rival.
+        rival_lanes_beside, rival_beside_lengths: beside the rival means its predicted
+            passage of the planned checkpoint is within ``rival_beside_lengths`` car lengths
+            (in time, at the planned speed) of the car's and its lane within
+            ``rival_lanes_beside`` lanes of the planned lane: there the path keeps to the lane's
+            centre (the racing line may run along the lane's edge, next to the rival's). It
+            once kept to lane centres wherever a rival was in the plan: on a wide circuit
+            (Austin, 11-27 m, lanes 2-5 m wide) the centres of the lanes the racing line
+            crosses are a staircase 1-2.7 m either side of it, whose own speed profile held
+            ``mcts-lqr`` at 12-15 m/s for 160 s with the rival queued behind it.
         rival_range_m: a rival further than this along the track (ahead or behind) does not
             interact with the plan's horizon: the plan's lanes then only discretise the racing
             line, and the car follows the racing line itself.
@@ -67,6 +80,15 @@ class HierarchicalConfig:
             starts where the car is (its deviation there, no bend), not at the plan's root
             checkpoint behind it: a lane change of 1.4 m over 10 m at 20 m/s asked 0.04 1/m of
             the h2h car at once, with full braking, and spun it.
+        plan_speed_cap: when the plan's next speed bin caps the tracker's speed (the bin's top),
+            with a rival in the plan: ``"slowdown"`` only when that bin is below the bin the
+            car was in at the plan's root (the plan asks it to slow down), ``"always"``, or
+            ``"never"``. The game's bins are equal in speed and a move to a faster bin needs
+            every speed of the bin to reach it within one checkpoint interval (the paper's
+            rule), so a plan can only keep a car in its bin where the car could accelerate
+            through it: with the ``formula`` car (7 m/s bins, 3.4 m/s^2, checkpoints 10 m
+            apart) no plan leaves the 7-14 m/s bin, which ``"always"`` made the car's top
+            speed with a rival in the plan.
     """
 
     objective: str = "raceline"
@@ -75,9 +97,18 @@ class HierarchicalConfig:
     checkpoint_spacing_m: float = 10.0
     iterations: int = 200
     follow_raceline_in_optimal_lane: bool = True
+    rival_lanes_beside: int = 1
+    rival_beside_lengths: float = 1.5
     rival_range_m: float = 25.0
     merge_slope: float = 0.25
     lane_change_accel_fraction: float = 0.25
+    plan_speed_cap: str = "slowdown"
+
+    def __post_init__(self) -> None:
+        if self.plan_speed_cap not in PLAN_SPEED_CAPS:
+            raise ConfigError(
+                f"HierarchicalConfig.plan_speed_cap must be one of {PLAN_SPEED_CAPS}, got {self.plan_speed_cap!r}"
+            )
 
 
 class HierarchicalAgent:
@@ -160,14 +191,24 @@ class HierarchicalAgent:
         if plan is not None and (id(plan), near) != self._plan_id:
             self._plan_id = (id(plan), near)
             self._path = self._plan_path(plan, float(states[i, 3])) if near else self._back_to_line(plan)
-        v_cap = math.nan
-        if plan is not None and len(plan.ego) > 1 and plan.opponent:
-            v_cap = float(self.planner.game.bin_hi[plan.ego[1].speed_bin])
+        v_cap = self._speed_cap(plan)
         # On the racing line itself, the tracker follows the line's own smooth geometry (lane
         # mode) rather than its resampled offset copy, whose curvature is noisier.
         path = None if self._path is self._raceline_path else self._path
         ob = dataclasses.replace(observation, target=np.array([math.nan, v_cap]), path=path)
         return self.tracker.act(ob)
+
+    def _speed_cap(self, plan) -> float:
+        """The tracker's speed cap from the plan (``nan``: none; see
+        :attr:`HierarchicalConfig.plan_speed_cap`)."""
+        mode = self.config.plan_speed_cap
+        if plan is None or len(plan.ego) < 2 or not plan.opponent or mode == "never":
+            return math.nan
+        b_next = plan.ego[1].speed_bin
+        if mode == "slowdown" and b_next >= plan.ego[0].speed_bin:
+            return math.nan
+        assert self.planner is not None  # a plan exists
+        return float(self.planner.game.bin_hi[b_next])
 
     def _leave_along_heading(self, s_i: float, e_i: float, yaw: float) -> np.ndarray:
         """The deviation profile of the straight line the car is on (where it is, along its
@@ -215,15 +256,16 @@ class HierarchicalAgent:
         v2 = max(speed, 1.0) ** 2
         a_dev = self.config.lane_change_accel_fraction * (float(self.car.D_f) + float(self.car.D_r)) / float(self.car.m)
         moved = False
-        # With a rival in the plan, keep to lane centres: the racing line may run along the
-        # edge of the planned lane, next to the rival's.
-        shortcut = self.config.follow_raceline_in_optimal_lane and not plan.opponent
+        # Next to the rival's predicted lane, keep to lane centres: the racing line may run
+        # along the edge of the planned lane, beside the rival's.
+        shortcut = self.config.follow_raceline_in_optimal_lane
+        rival_lanes = self._rival_lanes(plan)
         for st in plan.ego[1:]:
             kk = st.k % g.K
             s_k = float(g.S(st.k))
             if s_k <= knots_s[-1] + 1e-6:
                 continue  # a planned checkpoint the car has already passed
-            if shortcut and st.lane == int(g.optimal_lane[kk]):
+            if shortcut and st.lane == int(g.optimal_lane[kk]) and not self._beside(st, rival_lanes):
                 d = 0.0
             else:
                 d = float(g.lane_offsets[kk, st.lane]) - float(np.interp(s_k % L, self._grid, self._base, period=L))
@@ -246,6 +288,24 @@ class HierarchicalAgent:
         on_line = np.abs(self._dev) < 1e-6
         v_limit = np.where(on_line, self._base_speed, np.nan)
         return OffsetPath(self.track, self.car, self._base + self._dev, self._path_cfg, v_limit=v_limit)
+
+    @staticmethod
+    def _rival_lanes(plan) -> dict[int, tuple[int, float]]:
+        """The rival's predicted ``(lane, time)`` at each checkpoint of the plan (unwrapped index)."""
+        return {st.k: (st.lane, st.time) for st in plan.opponent}
+
+    def _beside(self, st, rival_lanes: dict[int, tuple[int, float]]) -> bool:
+        """Whether the rival is predicted beside planned state ``st``: at its checkpoint within
+        ``rival_beside_lengths`` car lengths (in time, at the planned speed) and
+        ``rival_lanes_beside`` lanes of it."""
+        rival = rival_lanes.get(st.k)
+        if rival is None:
+            return False
+        assert self.planner is not None  # only called from act, after reset
+        v = max(float(self.planner.game.bin_mid[st.speed_bin]), 1.0)
+        gap = abs(rival[1] - st.time) * v
+        return gap <= self.config.rival_beside_lengths * float(self.car.length) and \
+            abs(rival[0] - st.lane) <= self.config.rival_lanes_beside
 
     @property
     def illegal_lane_changes(self) -> int:

@@ -106,6 +106,9 @@ class LQRConfig:
             speed from which braking at this fraction of the rear tire's peak force over the
             mass ``D_r / m`` (the car brakes on its rear wheels) comes down to the leader's
             speed by the desired gap.
+        follow_racing_fraction: a leader driving at least this fraction of the racing line's
+            speed where it is (the reference's profile) is racing: the braking distance above
+            is not kept to it, only the gap (:class:`~mjrace.control.speed_control.CarFollowing`).
     """
 
     q_e1: float = 1.0
@@ -134,6 +137,7 @@ class LQRConfig:
     follow_range_lengths: float = 6.0
     follow_lateral_widths: float = 2.0
     follow_brake_fraction: float = 0.5
+    follow_racing_fraction: float = 0.9
 
     def __post_init__(self) -> None:
         for name in ("q_e1", "q_e1_dot", "q_e2", "q_e2_dot"):
@@ -142,7 +146,7 @@ class LQRConfig:
         if self.slip_limit < 0:
             raise ConfigError(f"LQRConfig.slip_limit must be >= 0, got {self.slip_limit}")
         for name in ("r_delta", "stiffness_factor", "v_grid_min", "v_grid_step", "lane_rate", "lane_slope_length_m",
-                     "follow_brake_fraction"):
+                     "follow_brake_fraction", "follow_racing_fraction"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"LQRConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -259,7 +263,8 @@ class LQRAgent:
         c = self.config
         self._follow = CarFollowing(car, c.follow_time_headway_s, c.follow_gap_lengths,
                                     c.follow_min_gap_lengths, c.follow_range_lengths, c.follow_lateral_widths,
-                                    c.follow_brake_fraction * float(car.D_r) / float(car.m))
+                                    c.follow_brake_fraction * float(car.D_r) / float(car.m),
+                                    c.follow_racing_fraction)
         self._r_min = float(car.turning_radius)
         self._lane_slope = min(1.0, self.config.lane_slope_length_m / self._r_min)
         self.recovery = Recovery(self.config.recovery)
@@ -392,6 +397,7 @@ class LQRAgent:
         delta = self._slip.clamp(delta, vx, float(st[4]), float(st[5]))
         steer = delta / float(self.car.delta_max)
         v_ref = self._follow.cap(max(err.v_ref * scfg.speed_factor, scfg.min_speed), observation.states,
-                                 observation.index, self.ref.track, self._reference_offsets(path, target))
+                                 observation.index, self.ref.track, self._reference_offsets(path, target),
+                                 self.ref.center_speed)
         throttle = self._rear.cap(self.speed.throttle(vx, v_ref), vx, float(st[4]), float(st[5]))
         return clip_action([throttle, steer])

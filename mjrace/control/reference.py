@@ -171,6 +171,7 @@ class ReferencePath:
         self._lane_speed_cfg = lane_speed or LANE_SPEED
         self._n_lane_offsets = lane_offsets
         self._lane_profiles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._center_speed: tuple[np.ndarray, np.ndarray] | None = None
         self._profile: tuple[np.ndarray, np.ndarray] | None
         if raceline is not None:
             self.path = raceline.path
@@ -209,6 +210,22 @@ class ReferencePath:
     def speed(self, s_path: float) -> float:
         """Profile speed at arc length ``s_path`` of the followed path (periodic)."""
         return float(self._speed_table(float(s_path)))
+
+    def center_speed(self, s_center: float) -> float:
+        """The profile's speed where the followed path crosses the centerline normal at
+        centerline arc length ``s_center`` (a table on a 1 m grid, built on first use)."""
+        if self._center_speed is None:
+            track = self.track
+            grid = track.sample(1.0)
+            if self.raceline is None:
+                v = self._speed_table(grid)
+            else:
+                xy = track.to_cartesian(grid, np.asarray(self.raceline.offset_at(grid), dtype=float))
+                s_p, _ = self.path.to_frenet(xy, yaw=track.heading(grid))
+                v = self._speed_table(s_p)
+            self._center_speed = (np.asarray(grid, dtype=float), np.asarray(v, dtype=float))
+        grid, v = self._center_speed
+        return float(np.interp(float(s_center) % self.track.length, grid, v, period=self.track.length))
 
     def min_speed_ahead(self, s_path: float, distance: float, samples: int) -> float:
         """Smallest profile speed over ``[s_path, s_path + distance]`` (``samples`` points)."""

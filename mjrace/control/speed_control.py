@@ -155,12 +155,21 @@ class CarFollowing:
     ``min_gap_lengths`` car lengths, measured between the cars' centres, and is never more than
     the speed from which braking at ``brake_decel`` comes down to the leader's speed before the
     desired gap: a car closing at 7 m/s from 6 m back, with the rear tires alone to brake on,
-    only began to brake inside the linear band and hit the leader.
+    only began to brake inside the linear band and hit the leader. That braking distance
+    assumes the leader keeps its speed; a leader whose speed along the track where it is, is
+    at least ``racing_fraction`` of the followed profile's own speed there (``reference_speed``)
+    is racing, not slow: it slows for the bend it is in and will leave it as fast as the
+    follower, which brakes for that bend by its own profile anyway. Braking for it 500 m back
+    (the reach at 54 m/s with the ``formula`` car's 3.1 m/s^2) cost ``mcts-lqr`` 1-2 s at the end
+    of every straight behind a leader 3-6 s ahead, and 30 m behind one in a hairpin (its speed
+    along the own heading 9 of its 17.5 m/s) it slowed to 12 m/s where the line is driven at 19.
+    The linear band applies to every leader.
     ``time_headway_s <= 0`` disables it.
     """
 
     def __init__(self, car, time_headway_s: float, gap_lengths: float, min_gap_lengths: float,
-                 range_lengths: float, lateral_widths: float, brake_decel: float = math.inf) -> None:
+                 range_lengths: float, lateral_widths: float, brake_decel: float = math.inf,
+                 racing_fraction: float = math.inf) -> None:
         if min_gap_lengths >= gap_lengths:
             raise ConfigError(f"car following: min_gap_lengths ({min_gap_lengths}) must be below gap_lengths ({gap_lengths})")
         if not brake_decel > 0:
@@ -174,6 +183,7 @@ class CarFollowing:
         self.lateral = lateral_widths * width
         self.length = length
         self.brake = float(brake_decel)
+        self.racing_fraction = float(racing_fraction)
         # the rivals' centerline arc lengths and the call that found them (a hint from an
         # earlier call than the last one is stale: a global search instead)
         self._hints: dict[int, tuple[float, int]] = {}
@@ -194,11 +204,25 @@ class CarFollowing:
         ds = (s_j - s_own) % float(track.length)
         return self.length < ds <= reach and abs(e_j - float(reference(np.array([s_j]))[0])) <= self.lateral
 
+    def _racing(self, track, reference_speed, states, j: int) -> bool:
+        """Whether leader ``j`` drives along the track at least ``racing_fraction`` of the
+        reference's speed where it is (``False`` without a track and a reference speed)."""
+        if reference_speed is None or track is None or not math.isfinite(self.racing_fraction):
+            return False
+        other = states[j]
+        s_j, _ = self._project(track, j, other)
+        rel = float(other[2]) - float(track.heading(s_j))
+        v_along = float(other[3]) * math.cos(rel) - float(other[4]) * math.sin(rel)
+        return v_along >= self.racing_fraction * float(reference_speed(s_j))
+
     def cap(self, v_ref: float, states, index: int, track=None,
-            reference: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
+            reference: Callable[[np.ndarray], np.ndarray] | None = None,
+            reference_speed: Callable[[float], float] | None = None) -> float:
         """``v_ref`` capped behind the nearest car ahead in the own lane (``states``: every car's
         ``x, y, yaw, vx, vy, omega``; ``track`` and ``reference``, the followed reference's
-        centerline offsets at centerline arc lengths, to see a car on the path ahead too)."""
+        centerline offsets at centerline arc lengths, to see a car on the path ahead too;
+        ``reference_speed``, its profile's speed at a centerline arc length, to tell a racing
+        leader from a slow one)."""
         if not self.enabled or len(states) < 2:
             return v_ref
         self._calls += 1
@@ -223,7 +247,9 @@ class CarFollowing:
             v_lead = max(vx_j * math.cos(yaw_j - yaw) - vy_j * math.sin(yaw_j - yaw), 0.0)
             want = self.gap + self.headway * v_lead
             if math.isfinite(self.brake):  # brake down to the leader's speed by the desired gap
-                v_ref = min(v_ref, math.sqrt(v_lead * v_lead + 2.0 * self.brake * max(ahead - want, 0.0)))
+                v_brake = math.sqrt(v_lead * v_lead + 2.0 * self.brake * max(ahead - want, 0.0))
+                if v_brake < v_ref and not self._racing(track, reference_speed, states, j):
+                    v_ref = v_brake
             if ahead >= want:
                 continue
             frac = max(0.0, (ahead - self.min_gap) / max(want - self.min_gap, 1e-6))
