@@ -441,6 +441,10 @@ def test_plan_speed_cap_modes(mode, bins, capped, car, test0):
     assert math.isnan(agent._speed_cap(_plan(bins, opponent=False)))  # alone: never capped
 
 
-def test_plan_speed_cap_rejects_an_unknown_mode():
+def test_plan_speed_cap_rejects_an_unknown_mode_and_beside_a_negative_reach():
     with pytest.raises(ConfigError, match="plan_speed_cap"):
         make_agent("mcts-lqr", plan_speed_cap="sometimes")
+    with pytest.raises(ConfigError, match="rival_beside_lengths"):
+        make_agent("mcts-lqr", rival_beside_lengths=-1.0)
+    with pytest.raises(ConfigError, match="rival_lanes_beside"):
+        make_agent("mcts-lqr", rival_lanes_beside=-1)

@@ -109,6 +109,9 @@ class HierarchicalConfig:
             raise ConfigError(
                 f"HierarchicalConfig.plan_speed_cap must be one of {PLAN_SPEED_CAPS}, got {self.plan_speed_cap!r}"
             )
+        for name in ("rival_lanes_beside", "rival_beside_lengths"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"HierarchicalConfig.{name} must be >= 0, got {getattr(self, name)}")
 
 
 class HierarchicalAgent:
