@@ -14,6 +14,15 @@ def wall_contact(world) -> bool:
     return False
 
 
+def car_state(track, s: float, e: float, v: float) -> list[float]:
+    """A car state ``x, y, yaw, vx, vy, omega`` at centerline place ``(s, e)`` of ``track``,
+    heading along the centerline at forward speed ``v``."""
+    import numpy as np
+
+    x, y = track.to_cartesian(np.array(s), np.array(e))
+    return [float(x), float(y), float(track.heading(np.array(s))), v, 0.0, 0.0]
+
+
 #: A training run of a few seconds for the sweep tests: 1 in-process env, a tiny net, racing-line
 #: targets (no MCTS), 1 s episodes, 64-step rollouts, a checkpoint every rollout.
 TINY_SWEEP = {

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import wall_contact
+from helpers import car_state, wall_contact
 
 from mjrace.agents import make_agent
 from mjrace.control.agent import AgentContext, AgentObservation
@@ -337,11 +337,6 @@ def test_mcts_lqr_laps_test_track_alone_without_wall_contact(test0, world0):
     assert agent.illegal_lane_changes == 0
 
 
-def _state(track, s, e, v):
-    xy = track.to_cartesian(s, e)
-    return [xy[0], xy[1], float(track.heading(s)), v, 0.0, 0.0]
-
-
 @pytest.mark.parametrize("s_ego", [0.0, 100.0])
 def test_mcts_lqr_plans_around_a_near_rival_and_keeps_the_line_otherwise(s_ego, car, test0):
     track, raceline = test0
@@ -352,8 +347,8 @@ def test_mcts_lqr_plans_around_a_near_rival_and_keeps_the_line_otherwise(s_ego, 
         tracker_act = agent.tracker.act
         agent.tracker.act = lambda ob, f=tracker_act: (seen.append(ob), f(ob))[1]
         s_r = s_ego + gap
-        states = np.array([_state(track, s_ego, float(raceline.offset_at(s_ego)), 10.0),
-                           _state(track, s_r, float(raceline.offset_at(s_r)), 3.0)])
+        states = np.array([car_state(track, s_ego, float(raceline.offset_at(s_ego)), 10.0),
+                           car_state(track, s_r, float(raceline.offset_at(s_r)), 3.0)])
         states[0, 2] = agent._raceline_path.at(s_ego)[1]  # on the line, heading along it
         action = np.asarray(agent.act(AgentObservation(states=states, index=0, time=2.0)))
         assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
@@ -389,8 +384,8 @@ def test_mcts_lqr_keeps_the_racing_line_unless_the_rival_is_beside(rival_dt, bes
     agent = make_agent("mcts-lqr")
     agent.reset(AgentContext(track=track, car=car, raceline=raceline, n_cars=2), seed=0)
     s0 = 100.0
-    states = np.array([_state(track, s0, float(raceline.offset_at(s0)), 10.0),
-                       _state(track, s0 - 40.0, 0.0, 10.0)])
+    states = np.array([car_state(track, s0, float(raceline.offset_at(s0)), 10.0),
+                       car_state(track, s0 - 40.0, 0.0, 10.0)])
     states[0, 2] = agent._raceline_path.at(s0)[1]
     agent.act(AgentObservation(states=states, index=0, time=2.0))  # the agent's car place
     g = agent.planner.game

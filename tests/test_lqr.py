@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import car_state
 
 from mjrace.agents import make_agent
 from mjrace.control.agent import AgentContext, AgentObservation
@@ -258,8 +259,7 @@ def test_car_following_sees_a_leader_on_the_path_ahead_beside_the_own_heading():
     L = float(car.length)
 
     def at(s: float, e: float, v: float) -> list[float]:
-        x, y = track.to_cartesian(np.array(s), np.array(e))
-        return [float(x), float(y), float(track.heading(np.array(s))), v, 0.0, 0.0]
+        return car_state(track, s, e, v)
 
     me, leader = at(5.0, -0.8, 15.0), at(5.0 + 1.6 * L, 0.0, 10.0)
     on_line = lambda s: np.zeros(np.shape(s))  # noqa: E731  (the reference: e = 0)
@@ -288,8 +288,7 @@ def test_car_following_lets_a_racing_leader_go_and_brakes_for_a_slow_one():
     L = float(car.length)
 
     def at(s: float, v: float) -> list[float]:
-        x, y = track.to_cartesian(np.array(s), np.array(0.0))
-        return [float(x), float(y), float(track.heading(np.array(s))), v, 0.0, 0.0]
+        return car_state(track, s, 0.0, v)
 
     s0, ds, v_lead = 40.0, 30.0, 8.0
     me, leader = at(s0, 15.0), at(s0 + ds, v_lead)
@@ -310,6 +309,4 @@ def test_car_following_lets_a_racing_leader_go_and_brakes_for_a_slow_one():
     near = at(s0 + 1.6 * L, v_lead)
     assert fresh.cap(15.0, [me, near], 0, track, on_line, lambda s: v_lead) < v_lead
     with pytest.raises(ConfigError, match="follow_racing_fraction"):
-        from mjrace.control.lqr import LQRConfig
-
         LQRConfig(follow_racing_fraction=0.0)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from mjrace.control.reference import accel_brake_passes
+from mjrace.control.reference import accel_brake_passes, raceline_speeds
 from mjrace.errors import ConfigError
 
 
@@ -143,12 +143,6 @@ class OffsetPath:
         if distance <= 0 or samples <= 1:
             return self._interp(self.v, s)
         return min(self._interp(self.v, s + distance * k / (samples - 1)) for k in range(samples))
-
-
-def raceline_speeds(track, raceline, s: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """The racing line's profile speed at the centerline places ``(s, e)`` (points on it)."""
-    s_rl, _ = raceline.path.to_frenet(track.to_cartesian(s, e), yaw=track.heading(s))
-    return np.asarray(raceline.speed(s_rl), dtype=float)
 
 
 def merge_length(d0: float, slope: float, min_radius: float, speed: float = 0.0,

@@ -57,6 +57,12 @@ LANE_SPEED = FallbackSpeedConfig(
 )
 
 
+def raceline_speeds(track, raceline, s: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The racing line's profile speed at the centerline places ``(s, e)`` (points on it)."""
+    s_rl, _ = raceline.path.to_frenet(track.to_cartesian(s, e), yaw=track.heading(s))
+    return np.asarray(raceline.speed(s_rl), dtype=float)
+
+
 def accel_brake_passes(limit: np.ndarray, ds, a_acc: float, a_brk: float) -> np.ndarray:
     """A periodic speed profile under the pointwise ``limit``: forward (accel) and backward
     (brake) passes, each twice around the loop so that the seam is consistent. ``ds[i]`` (or a
@@ -220,9 +226,8 @@ class ReferencePath:
             if self.raceline is None:
                 v = self._speed_table(grid)
             else:
-                xy = track.to_cartesian(grid, np.asarray(self.raceline.offset_at(grid), dtype=float))
-                s_p, _ = self.path.to_frenet(xy, yaw=track.heading(grid))
-                v = self._speed_table(s_p)
+                e = np.asarray(self.raceline.offset_at(grid), dtype=float)
+                v = raceline_speeds(track, self.raceline, grid, e)
             self._center_speed = (np.asarray(grid, dtype=float), np.asarray(v, dtype=float))
         grid, v = self._center_speed
         return float(np.interp(float(s_center) % self.track.length, grid, v, period=self.track.length))

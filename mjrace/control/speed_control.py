@@ -138,6 +138,13 @@ class RearSlipGuard:
         return min(throttle, cap)
 
 
+def _speed_along(state, heading: float) -> float:
+    """The velocity of a car (``state``: ``x, y, yaw, vx, vy, ...``, body-frame velocity) along
+    the world direction ``heading``."""
+    rel = float(state[2]) - heading
+    return float(state[3]) * math.cos(rel) - float(state[4]) * math.sin(rel)
+
+
 class CarFollowing:
     """Caps the speed request behind a slower car ahead in the own lane (no rear-ending).
 
@@ -209,10 +216,8 @@ class CarFollowing:
         reference's speed where it is (``False`` without a track and a reference speed)."""
         if reference_speed is None or track is None or not math.isfinite(self.racing_fraction):
             return False
-        other = states[j]
-        s_j, _ = self._project(track, j, other)
-        rel = float(other[2]) - float(track.heading(s_j))
-        v_along = float(other[3]) * math.cos(rel) - float(other[4]) * math.sin(rel)
+        s_j, _ = self._project(track, j, states[j])
+        v_along = _speed_along(states[j], float(track.heading(s_j)))
         return v_along >= self.racing_fraction * float(reference_speed(s_j))
 
     def cap(self, v_ref: float, states, index: int, track=None,
@@ -242,9 +247,7 @@ class CarFollowing:
             if abs(side) > self.lateral and (reference is None or ahead <= self.length
                                              or not self._on_path(track, reference, reach, states, index, j)):
                 continue  # beside (not a car length ahead: the side-by-side guard's), or off the path
-            # the leader's speed along the own heading
-            yaw_j, vx_j, vy_j = float(other[2]), float(other[3]), float(other[4])
-            v_lead = max(vx_j * math.cos(yaw_j - yaw) - vy_j * math.sin(yaw_j - yaw), 0.0)
+            v_lead = max(_speed_along(other, yaw), 0.0)  # the leader's speed along the own heading
             want = self.gap + self.headway * v_lead
             if math.isfinite(self.brake):  # brake down to the leader's speed by the desired gap
                 v_brake = math.sqrt(v_lead * v_lead + 2.0 * self.brake * max(ahead - want, 0.0))
