@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import numpy as np
 import pytest
@@ -184,3 +185,22 @@ def test_a_car_on_the_lower_road_passes_under_everything_of_the_upper_one(tmp_pa
             over += 1
             assert pts[:, 2].min() > z_road + car.height + 0.5, name
         assert over > 20  # the upper road's walls and deck are there
+
+
+def test_a_branch_left_out_of_a_distance_leaves_a_gap_not_a_ray():
+    """The other branch's boundary inside a crossing is left out of the clearance as a gap in
+    the polyline. Moving its points far away instead made the segment from the last kept point a
+    long ray towards them, which passed 0.07 m from Suzuka's line at its crossing: the line found
+    no room there (``mjrace raceline Suzuka.csv --width 0.5`` failed)."""
+    from mjrace.raceline.clearance import _distance_to_polyline
+
+    bottom = np.column_stack([np.arange(0.0, 11.0), np.zeros(11)])
+    top = np.column_stack([np.arange(10.0, -1.0, -1.0), np.full(11, 5.0)])
+    poly = np.vstack([bottom, top])  # a closed 10 x 5 rectangle, 1 m vertices
+    keep = ~((poly[:, 1] == 0.0) & (poly[:, 0] > 4.0) & (poly[:, 0] < 7.0))  # a gap at x 5-6
+    q = np.array([[5.0, 1.0], [5.5, 0.2], [2.0, 0.5], [8.0, 4.0]])
+    d = _distance_to_polyline(q, poly, np.inf, np.full(len(q), 99.0), keep)
+    # the nearest kept points: (4, 0) or (7, 0) at the gap's ends, the kept edges elsewhere
+    np.testing.assert_allclose(d, [math.hypot(1.0, 1.0), math.hypot(1.5, 0.2), 0.5, 1.0], atol=1e-12)
+    full = _distance_to_polyline(q, poly, np.inf, np.full(len(q), 99.0))
+    np.testing.assert_allclose(full, [1.0, 0.2, 0.5, 1.0], atol=1e-12)

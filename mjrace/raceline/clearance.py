@@ -93,17 +93,9 @@ def _boundary_samples(track: Track, step: float) -> tuple[np.ndarray, np.ndarray
     return left, right, s
 
 
-#: Where a boundary point is moved to leave it out of a distance (far from every track).
-_FAR = 1e12
-
-
-def _without(poly: np.ndarray, s_poly: np.ndarray, window: tuple[float, float], length: float) -> np.ndarray:
-    """``poly`` with its points whose ``s`` lies in ``window`` moved far away (so that no
-    segment through them is ever the nearest), keeping the polyline closed."""
-    out = poly.copy()
-    drop = np.array([in_window(float(v), window, length) for v in s_poly])
-    out[drop] = _FAR + np.arange(int(drop.sum()))[:, None]
-    return out
+def _outside(s_poly: np.ndarray, window: tuple[float, float], length: float) -> np.ndarray:
+    """Mask of the boundary points whose ``s`` lies outside ``window`` (the ones kept)."""
+    return ~np.array([in_window(float(v), window, length) for v in s_poly], dtype=bool)
 
 
 def _line_s(track: Track, pts: np.ndarray, crossings: list) -> np.ndarray:
@@ -129,7 +121,8 @@ def _line_s(track: Track, pts: np.ndarray, crossings: list) -> np.ndarray:
 
 
 def _distance_to_polyline(
-    points: np.ndarray, poly: np.ndarray, near: float, fallback: np.ndarray
+    points: np.ndarray, poly: np.ndarray, near: float, fallback: np.ndarray,
+    keep: np.ndarray | None = None,
 ) -> np.ndarray:
     """Distance of each point to the closed polyline ``poly``.
 
@@ -138,29 +131,45 @@ def _distance_to_polyline(
     :data:`NEAREST_VERTICES` nearest vertices (unless the polyline folds back on itself within
     that distance). The other points are farther than ``near`` from
     the polyline and get ``fallback`` (an upper bound: the gap along the centerline normal).
+
+    ``keep``: mask of the vertices that count; a segment counts only when both its ends do (a
+    crossing's other branch is left out as a gap in the polyline, not by moving its points far
+    away: the segment from the last kept vertex to a far point is a long ray, and on Suzuka's
+    crossing it passed 0.07 m from the line, which then found no room).
     """
     m = len(poly)
-    tree = cKDTree(poly)
-    h = float(np.max(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1)))
-    k = min(NEAREST_VERTICES, m)
+    kept = np.arange(m) if keep is None else np.flatnonzero(keep)
+    out = np.array(fallback, dtype=float)
+    if len(kept) == 0:
+        return out
+    tree = cKDTree(poly[kept])
+    seg_len = np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1)
+    valid = np.ones(m, dtype=bool) if keep is None else (keep & np.roll(keep, -1))
+    h = float(np.max(seg_len[valid])) if np.any(valid) else 0.0
+    k = min(NEAREST_VERTICES, len(kept))
     d_vertex, idx = tree.query(points, k=k, distance_upper_bound=near + h)
     d_vertex = np.asarray(d_vertex).reshape(len(points), k)
     idx = np.asarray(idx).reshape(len(points), k)
-    out = np.array(fallback, dtype=float)
     close = np.flatnonzero(np.isfinite(d_vertex[:, 0]))
     if len(close) == 0:
         return out
     q = points[close]
-    # vertices beyond the bound come back as index m: use the nearest one in their place
+    # vertices beyond the bound come back as index len(kept): use the nearest one in their place
     idx = idx[close]
-    idx = np.where(idx < m, idx, idx[:, :1])
+    idx = kept[np.where(idx < len(kept), idx, idx[:, :1])]
     starts = np.concatenate([idx, (idx - 1) % m], axis=1)
+    ok = valid[starts]
     a = poly[starts]
-    ab = poly[(starts + 1) % m] - a
+    # a segment that does not count shrinks to its start (a kept vertex for the first half of
+    # ``starts``; the second half's start may not count at all: then it is ignored)
+    ab = np.where(ok[..., None], poly[(starts + 1) % m] - a, 0.0)
     ap = q[:, None, :] - a
     dot = np.einsum("pkd,pkd->pk", ap, ab) / np.maximum(np.einsum("pkd,pkd->pk", ab, ab), 1e-300)
     d = ap - np.clip(dot, 0.0, 1.0)[..., None] * ab
-    out[close] = np.sqrt(np.min(np.einsum("pkd,pkd->pk", d, d), axis=1))
+    d2 = np.einsum("pkd,pkd->pk", d, d)
+    if keep is not None:
+        d2 = np.where(ok | keep[starts], d2, np.inf)
+    out[close] = np.sqrt(np.min(d2, axis=1))
     return out
 
 
@@ -199,8 +208,9 @@ def points_clearance(
             here = np.flatnonzero([in_window(float(v), mine, L) for v in s])
             if len(here):
                 q = pts[here]
-                dl[here] = _distance_to_polyline(q, _without(left, s_poly, other, L), near, np.abs(gap_l[here]))
-                dr[here] = _distance_to_polyline(q, _without(right, s_poly, other, L), near, np.abs(gap_r[here]))
+                keep = _outside(s_poly, other, L)
+                dl[here] = _distance_to_polyline(q, left, near, np.abs(gap_l[here]), keep)
+                dr[here] = _distance_to_polyline(q, right, near, np.abs(gap_r[here]), keep)
     return Clearance(s, e, np.where(gap_l < 0, -dl, dl), np.where(gap_r < 0, -dr, dr))
 
 
