@@ -138,3 +138,72 @@ def test_bad_merge_settings_are_rejected():
                 {"clear_widths": -1.0}):
         with pytest.raises(ConfigError):
             GridMergeConfig(**bad)
+
+
+def test_a_profile_started_at_the_car_is_not_capped_from_behind():
+    from mjrace.control.reference import accel_brake_passes
+
+    limit = np.full(200, 20.0)
+    limit[95] = 5.0  # a tight bend 5 samples behind the car at sample 100
+    periodic = accel_brake_passes(limit, 1.0, 2.0, 3.0)
+    started = accel_brake_passes(limit, 1.0, 2.0, 3.0, start=(100, 15.0))
+    assert periodic[100] < 9.0  # 5 m/s plus 5 m of 2 m/s^2 from the bend behind
+    assert started[100] == 15.0  # the car's own speed
+    assert started[101] == pytest.approx(math.sqrt(15.0**2 + 4.0))  # accelerating from it
+    # braking for the bend ahead of the car stays: the backward pass is periodic
+    assert started[94] == pytest.approx(min(periodic[94], math.sqrt(5.0**2 + 6.0)))
+    assert np.all(started <= limit) and np.all(np.diff(started[100:120]) >= 0)
+
+
+def test_the_rejoin_path_starts_at_the_cars_speed(far_line_track):
+    """A car let go beside the racing line at speed rejoins it on a path whose profile at the
+    car is its speed when the path ahead allows it, not what the lead-in's step back to the line
+    just behind the car allows (a car released at 15.7 m/s found 11.4 there, braked in the bend
+    and spun)."""
+    core, ref = _ref(far_line_track)
+    tk, rl = core.track, core.raceline
+    s0 = 40.0
+    e_line = float(rl.offset_at(s0))
+    yaw = float(tk.heading(s0))  # along the centerline, 1 m off the line
+    x, y = (float(v) for v in tk.to_cartesian(s0, e_line + 1.0))
+    state = np.array([x, y, yaw, 15.0, 0.0, 0.0])  # the line is driven at 18.5 m/s here
+    one = (1.0,)  # the shortest blend only: the same path both ways
+    fast = GridMerge(GridMergeConfig(rejoin_length_factors=one)).rejoin(ref, core.car, state)
+    old = GridMerge(GridMergeConfig(rejoin_from_speed=False, rejoin_length_factors=one)).rejoin(
+        ReferencePath(tk, core.car, rl), core.car, state)  # a fresh projection hint
+    assert fast is not None and old is not None
+    s_car, _ = ref.project_center(state[:2], yaw)
+    assert fast.speed_ahead(float(s_car), 0.0, 1) == pytest.approx(15.0, abs=0.3)
+    assert old.speed_ahead(float(s_car), 0.0, 1) < 11.0  # 10.3: the lead-in's bend behind the car
+    # the geometry is the same path
+    np.testing.assert_array_equal(fast.e, old.e)
+
+
+def test_the_rejoin_blends_over_the_length_with_the_fastest_profile(far_line_track):
+    """A car let go along the centerline where the racing line crosses the track at an angle
+    rejoins it over a longer blend when the shortest one bends tighter than the car's speed
+    allows (the shortest asked 12.9 m/s of a car at 15.9 and it spun)."""
+    core, ref = _ref(far_line_track)
+    tk, rl = core.track, core.raceline
+    s = tk.sample(1.0)
+    slope = np.gradient(np.asarray(rl.offset_at(s), dtype=float), 1.0)
+    s0 = float(s[int(np.argmax(np.abs(slope)))])  # where the line crosses the track steepest
+    e_line = float(rl.offset_at(s0))
+    yaw = float(tk.heading(s0))
+    x, y = (float(v) for v in tk.to_cartesian(s0, e_line - 0.8 * np.sign(slope[int(np.argmax(np.abs(slope)))])))
+    state = np.array([x, y, yaw, 16.0, 0.0, 0.0])
+    cfg = GridMergeConfig()
+    chosen = GridMerge(cfg)
+    path = chosen.rejoin(ref, core.car, state)
+    shortest = GridMerge(GridMergeConfig(rejoin_length_factors=(1.0,))).rejoin(
+        ReferencePath(tk, core.car, rl), core.car, state)
+    assert path is not None and shortest is not None
+    s_car, _ = ref.project_center(state[:2], yaw)
+    # slowest speed over 120 m (5 x the shortest blend of 15.7 m is inside it)
+    slowest = [p.speed_ahead(float(s_car), 120.0, 400) for p in (path, shortest)]
+    assert (chosen._end - float(s_car)) % tk.length > 20.0  # a longer blend than the shortest
+    assert slowest[0] > slowest[1] + 2.0  # 14.3 against 11.2 m/s
+    with pytest.raises(ConfigError):
+        GridMergeConfig(rejoin_length_factors=())
+    with pytest.raises(ConfigError):
+        GridMergeConfig(rejoin_length_factors=(1.0, -2.0))

@@ -48,6 +48,11 @@ class GridMergeConfig:
             behind the car's centre (along the car's heading) is alongside.
         clear_widths: a rival alongside blocks the merge when it is on the side the merge
             moves to, within the lateral distance still to go plus this many car widths.
+        rejoin_from_speed: the speed profile of a rejoin path (:meth:`GridMerge.rejoin`)
+            starts at the car's speed where the car is (``False``: periodic passes, which let
+            the bend of the lead-in's step back to the line, just behind the car, cap the speed
+            at the car: a car let go at 15.7 m/s found 11.4 there, braked at full force in the
+            bend and spun).
         path: grid, grip fractions and margins of the merge path.
     """
 
@@ -60,6 +65,9 @@ class GridMergeConfig:
     max_hold_lengths: float = 30.0
     alongside_lengths: float = 1.5
     clear_widths: float = 1.5
+    rejoin_from_speed: bool = True
+    rejoin_length_factors: tuple[float, ...] = (1.0, 1.5, 2.25, 3.4, 5.0)
+    rejoin_speed_tolerance_mps: float = 0.25
     path: OffsetPathConfig = field(default_factory=OffsetPathConfig)
 
     def __post_init__(self) -> None:
@@ -69,6 +77,10 @@ class GridMergeConfig:
         for name in ("alongside_lengths", "clear_widths", "min_offset_m", "max_hold_lengths"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"GridMergeConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.rejoin_length_factors or min(self.rejoin_length_factors) <= 0:
+            raise ConfigError(f"GridMergeConfig.rejoin_length_factors must be positive numbers, got {self.rejoin_length_factors}")
+        if self.rejoin_speed_tolerance_mps < 0:
+            raise ConfigError(f"GridMergeConfig.rejoin_speed_tolerance_mps must be >= 0, got {self.rejoin_speed_tolerance_mps}")
         if not 0 < self.max_track_fraction < 0.5:
             raise ConfigError(f"GridMergeConfig.max_track_fraction must be in (0, 0.5), got {self.max_track_fraction}")
 
@@ -113,14 +125,38 @@ class GridMerge:
         s, e = ref.project_center(np.asarray(state[:2], dtype=float), float(state[2]))
         return float(s), float(e), float(e) - float(ref.raceline.offset_at(s))
 
+    def _length(self, ref, car, d0: float, speed: float) -> float:
+        """The shortest merge length for a car ``d0`` m off the line at ``speed``."""
+        c = self.config
+        a_lat = c.lateral_accel_fraction * (float(car.D_f) + float(car.D_r)) / float(car.m)
+        return min(merge_length(d0, c.slope, c.radius_turning_radii * float(car.turning_radius),
+                                max(speed, 0.0), a_lat),
+                   c.max_track_fraction * float(ref.track.length))
+
     def _start(self, ref, car, s: float, d0: float, speed: float, yaw: float) -> None:
+        length = self._length(ref, car, d0, speed)
+        self.path = merge_path(ref.track, car, ref.raceline, s, d0, length, self.config.path, yaw=yaw)
+        self._end = (s + length) % float(ref.track.length)
+
+    def _start_rejoin(self, ref, car, s: float, d0: float, speed: float, yaw: float) -> None:
+        """The rejoin path of the fastest profile among ``rejoin_length_factors`` (see
+        :class:`GridMergeConfig`), judged by its slowest speed from the car to the end of the
+        longest blend."""
         c = self.config
         L = float(ref.track.length)
-        a_lat = c.lateral_accel_fraction * (float(car.D_f) + float(car.D_r)) / float(car.m)
-        length = min(merge_length(d0, c.slope, c.radius_turning_radii * float(car.turning_radius),
-                                  max(speed, 0.0), a_lat),
-                     c.max_track_fraction * L)
-        self.path = merge_path(ref.track, car, ref.raceline, s, d0, length, c.path, yaw=yaw)
+        shortest = self._length(ref, car, d0, speed)
+        cap = c.max_track_fraction * L
+        lengths = sorted({min(shortest * f, cap) for f in c.rejoin_length_factors})
+        start_speed = max(speed, 0.0) if c.rejoin_from_speed else None
+        window = max(lengths)
+        candidates = []
+        for length in lengths:
+            path = merge_path(ref.track, car, ref.raceline, s, d0, length, c.path, yaw=yaw, speed=start_speed)
+            slowest = path.speed_ahead(s, window, max(2, int(window / c.path.step_m) + 1))
+            candidates.append((length, path, slowest))
+        best = max(v for _, _, v in candidates)
+        length, path, _ = next(x for x in candidates if x[2] >= best - c.rejoin_speed_tolerance_mps)
+        self.path = path
         self._end = (s + length) % L
 
     def step(self, ref, car, states, index: int, target) -> tuple[OffsetPath | None, float | None]:
@@ -170,7 +206,7 @@ class GridMerge:
         s, _, d_now = self._off_line(ref, state)
         if abs(d_now) < self.config.min_offset_m:
             return None
-        self._start(ref, car, s, d_now, float(state[3]), float(state[2]))
+        self._start_rejoin(ref, car, s, d_now, float(state[3]), float(state[2]))
         return self.path
 
     def follow(self, ref, car, observation) -> tuple[OffsetPath | None, float | None]:

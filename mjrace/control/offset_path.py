@@ -65,10 +65,15 @@ class OffsetPath:
         v_limit: optional speed limit per grid point that replaces the curvature limit where it
             is given (finite): the racing line's own speeds where the path is the racing line.
             The forward and backward passes then make the whole profile feasible.
+        start: ``(s, v)``, a car at centerline arc length ``s`` driving at ``v`` (m/s): the
+            profile's forward pass starts there, from that speed (:func:`accel_brake_passes`),
+            so that nothing behind the car (a lead-in's step back to the line) caps the speed
+            at the car. ``None``: periodic passes.
     """
 
     def __init__(self, track, car, offsets: np.ndarray, config: OffsetPathConfig | None = None,
-                 v_top: float | None = None, v_limit: np.ndarray | None = None) -> None:
+                 v_top: float | None = None, v_limit: np.ndarray | None = None,
+                 start: tuple[float, float] | None = None) -> None:
         self.track = track
         self.car = car
         self.config = cfg = config or OffsetPathConfig()
@@ -104,8 +109,10 @@ class OffsetPath:
         if v_limit is not None:
             v_limit = np.asarray(v_limit, dtype=float)
             lim = np.where(np.isfinite(v_limit), v_limit, lim)
+        seed = None if start is None else (int((float(start[0]) % track.length) / self.ds) % n,
+                                           float(start[1]))
         self.v = accel_brake_passes(lim, self.ds * stretch, cfg.accel_fraction * a_grip,
-                          cfg.brake_fraction * a_grip)
+                                    cfg.brake_fraction * a_grip, start=seed)
         self._inv = 1.0 / self.ds
 
     @classmethod
@@ -185,12 +192,14 @@ def line_heading(track, raceline, s: float) -> float:
 
 
 def merge_path(track, car, raceline, s0: float, d0: float, length: float,
-               config: OffsetPathConfig | None = None, yaw: float | None = None) -> OffsetPath:
+               config: OffsetPathConfig | None = None, yaw: float | None = None,
+               speed: float | None = None) -> OffsetPath:
     """A path from where a car is (``d0`` metres off the racing line at centerline arc length
     ``s0``: the start grid, a held lane) onto the line, blended (smoothstep) over ``length``
     metres, with its own speed profile on the blend and the line's beyond. It leaves the car
     along its heading ``yaw`` (:func:`heading_deviation`; ``None``: along the centerline, the
-    way a car on the grid points)."""
+    way a car on the grid points). ``speed``: the car's speed, where the profile's forward pass
+    starts (``OffsetPath``'s ``start``); ``None``: periodic passes."""
     cfg = config or OffsetPathConfig()
     grid = track.sample(cfg.step_m)
     L = float(track.length)
@@ -200,7 +209,8 @@ def merge_path(track, car, raceline, s0: float, d0: float, length: float,
     dev = smoothstep_deviation(grid, L, [float(s0), float(s0) + float(length)], [0.0, 0.0],
                                lead_in=cfg.lead_in_m, first=first)
     v_limit = np.where(np.abs(dev) < 1e-6, raceline_speeds(track, raceline, grid, base), np.nan)
-    return OffsetPath(track, car, base + dev, cfg, v_limit=v_limit)
+    return OffsetPath(track, car, base + dev, cfg, v_limit=v_limit,
+                      start=None if speed is None else (float(s0), float(speed)))
 
 
 def smoothstep_deviation(s_grid: np.ndarray, length: float, knots_s: list[float],

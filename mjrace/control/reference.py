@@ -63,15 +63,28 @@ def raceline_speeds(track, raceline, s: np.ndarray, e: np.ndarray) -> np.ndarray
     return np.asarray(raceline.speed(s_rl), dtype=float)
 
 
-def accel_brake_passes(limit: np.ndarray, ds, a_acc: float, a_brk: float) -> np.ndarray:
+def accel_brake_passes(limit: np.ndarray, ds, a_acc: float, a_brk: float,
+                       start: tuple[int, float] | None = None) -> np.ndarray:
     """A periodic speed profile under the pointwise ``limit``: forward (accel) and backward
     (brake) passes, each twice around the loop so that the seam is consistent. ``ds[i]`` (or a
-    scalar) is the length from sample i to i + 1."""
+    scalar) is the length from sample i to i + 1.
+
+    ``start = (i, v)``: a car is at sample ``i`` at speed ``v``; the forward pass starts there
+    from ``min(limit[i], v)`` and goes once around to the sample behind it, instead of wrapping
+    (what lies behind a car cannot cap what it reaches ahead); the backward pass stays periodic."""
     vl = np.asarray(limit, dtype=float).tolist()
     n = len(vl)
     dl = np.broadcast_to(np.asarray(ds, dtype=float), (n,)).tolist()
-    for _ in range(2):
-        for i in range(n):
+    if start is None:
+        for _ in range(2):
+            for i in range(n):
+                j = (i + 1) % n
+                vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_acc * dl[i]))
+    else:
+        i0 = int(start[0]) % n
+        vl[i0] = min(vl[i0], max(float(start[1]), 0.0))
+        for k in range(n - 1):
+            i = (i0 + k) % n
             j = (i + 1) % n
             vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_acc * dl[i]))
     for _ in range(2):
