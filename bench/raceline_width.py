@@ -13,6 +13,12 @@ check), both measured independently of the optimiser:
 * where the folder has ``<Track>_raceline.csv`` (the TUM racetrack-database's own line), that
   line measured the same way.
 
+The line measured is the file ``mjrace raceline --out`` writes (``Raceline.to_tum``: the line
+every ``out_step_m``), read back, as a user gets it. On a track that crosses itself (Suzuka) each
+sample is measured against its own road only: the samples are put on their branch by walking
+along the line (``mjrace.raceline.clearance``'s branch assignment; the distances stay shapely's)
+and the other branch's boundary inside the crossing is left out.
+
 Prints a JSON table.
 
     python bench/raceline_width.py TRACKS_DIR [--width 0.5] [--ggv 12,12] [--scale 1.0]
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,7 +38,10 @@ import shapely
 from scipy.interpolate import CubicSpline
 
 from mjrace.raceline import GGV, RacelineConfig, compute_raceline
+from mjrace.raceline.clearance import line_branch_s
+from mjrace.raceline.io import read_trajectory
 from mjrace.raceline.speed_profile import lap_time, speed_profile_closed
+from mjrace.tracks.crossings import crossings_of, in_window
 from mjrace.tracks.generator import DIRECTIONS, TURN_CLASSES, generate_track
 from mjrace.tracks.io import read_tum
 from mjrace.tracks.track import Track
@@ -67,16 +77,37 @@ def menger_curvature(p: np.ndarray) -> np.ndarray:
     return 2.0 * cross / den
 
 
+def _nearest(points: np.ndarray, poly: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Distance of each point to the segments ``poly[i] -> poly[i + 1]`` with ``keep[i]``."""
+    seg = np.stack([poly, np.roll(poly, -1, 0)], axis=1)[keep]
+    tree = shapely.STRtree(shapely.linestrings(seg))
+    _, d = tree.query_nearest(shapely.points(points), return_distance=True, all_matches=False)
+    return np.asarray(d, dtype=float)
+
+
 def measure(track: Track, xy: np.ndarray, ggv: GGV) -> dict:
     """Clearance and lap time of the closed line through ``xy``, measured independently."""
     pts = spline_resample(xy, CHECK_STEP_M)
+    s_b = track.sample(CHECK_STEP_M)  # the boundaries, sampled like Track.boundaries
     left, right = track.boundaries(CHECK_STEP_M)
-    s, e = track.to_frenet(pts)
+    crossings = crossings_of(track)
+    if crossings:
+        s, e = track.to_frenet(pts, s_hint=line_branch_s(track, pts, crossings))
+    else:
+        s, e = track.to_frenet(pts)
+    L = track.length
+    reach = 2.0 * float(np.max(track.widths_at_points))
     out = {}
     for side, poly, outside in (("left", left, e > track.width_left(s)),
                                 ("right", right, e < -track.width_right(s))):
-        tree = shapely.STRtree(shapely.linestrings(np.stack([poly, np.roll(poly, -1, 0)], axis=1)))
-        _, d = tree.query_nearest(shapely.points(pts), return_distance=True, all_matches=False)
+        d = _nearest(pts, poly, np.ones(len(poly), dtype=bool))
+        for c in crossings:  # against the own branch's road only
+            for mine, other in ((c.window_a, c.window_b), (c.window_b, c.window_a)):
+                near = np.array([in_window(float(v), (mine[0] - reach, mine[1] + reach), L) for v in s])
+                if near.any():
+                    keep = ~np.array([in_window(float(v), other, L) for v in s_b])
+                    keep &= np.roll(keep, -1)
+                    d[near] = _nearest(pts[near], poly, keep)
         d = np.where(outside, -d, d)
         out[f"min_{side}_m"] = round(float(d.min()), 4)
     out["min_m"] = min(out["min_left_m"], out["min_right_m"])
@@ -98,7 +129,10 @@ def bench_one(track: Track, width: float | None, ggv: GGV, car: str | None,
     for label, cfg in (("baseline", BASELINE), ("now", RacelineConfig())):
         t0 = time.perf_counter()
         line = compute_raceline(track, width=width, car=car, ggv=ggv, config=cfg)
-        row[label] = {**measure(track, line.xy, ggv), "solve_s": round(time.perf_counter() - t0, 2)}
+        solve_s = round(time.perf_counter() - t0, 2)
+        with tempfile.TemporaryDirectory() as tmp:  # the file the CLI writes, read back
+            data, _ = read_trajectory(line.to_tum(Path(tmp) / "line.csv"))
+        row[label] = {**measure(track, data[:, 1:3], ggv), "solve_s": solve_s, "points": len(data)}
         row["half_width_m"] = round(0.5 * line.width, 4)
     if db is not None:
         row["database"] = measure(track, db, ggv)

@@ -237,6 +237,43 @@ def test_tum_round_trip(tmp_path, track, line):
     assert np.abs(ang).max() < 0.05
 
 
+def test_the_written_line_is_dense_enough_for_any_spline(tmp_path, track):
+    """The file holds the line's own path every metre at most, so that a reader's spline of it
+    is the line the clearance was checked on (a chord-length cubic spline through the solver's
+    3 m samples strayed 8 mm from it, 1 cm past the clearance on YasMarina)."""
+    from scipy.interpolate import CubicSpline
+
+    from mjrace.raceline.io import read_trajectory
+    from mjrace.raceline.line import OUT_STEP_M
+
+    coarse = compute_raceline(track, width=1.0, ggv=GGV.flat(10.0, 8.0, v_max=25.0),
+                              config=RacelineConfig(step_m=3.0))
+    assert np.median(np.diff(coarse.s)) > 2.5
+    data, _ = read_trajectory(coarse.to_tum(tmp_path / "line.csv"))
+    xy = data[:, 1:3]
+    gaps = np.linalg.norm(np.diff(np.vstack([xy, xy[:1]]), axis=0), axis=1)
+    assert gaps.max() <= OUT_STEP_M * 1.01
+    # on the line's own path, with its speed
+    s = data[:, 0]
+    np.testing.assert_allclose(xy, coarse.path.xy(s), atol=1e-5)
+    np.testing.assert_allclose(data[:, 5], np.interp(s, coarse.s, coarse.vx, period=coarse.length), atol=1e-5)
+
+    def stray(points: np.ndarray) -> float:  # a reader's spline against the line's path
+        p = np.vstack([points, points[:1]])
+        u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+        dense = CubicSpline(u, p, bc_type="periodic")(np.linspace(0.0, u[-1], 20 * len(points)))
+        s_d, _ = coarse.path.to_frenet(dense)
+        return float(np.max(np.linalg.norm(dense - coarse.path.xy(s_d), axis=1)))
+
+    assert stray(xy) < 1e-3
+    assert stray(coarse.xy) > 2.0 * stray(xy)
+    # the samples themselves on request; a bad step is an error
+    data3, _ = read_trajectory(coarse.to_tum(tmp_path / "samples.csv", step_m=None))
+    assert len(data3) == len(coarse.s)
+    with pytest.raises(RacelineError, match="step_m"):
+        coarse.to_tum(tmp_path / "bad.csv", step_m=0.0)
+
+
 def test_tum_read_errors(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2\n0;1;2;3\n")

@@ -98,7 +98,7 @@ def _outside(s_poly: np.ndarray, window: tuple[float, float], length: float) -> 
     return ~np.array([in_window(float(v), window, length) for v in s_poly], dtype=bool)
 
 
-def _line_s(track: Track, pts: np.ndarray, crossings: list) -> np.ndarray:
+def line_branch_s(track: Track, pts: np.ndarray, crossings: list) -> np.ndarray:
     """Centerline ``s`` of the points of a closed line sampled in order, each projected near
     a hint that follows the line (a plain projection jumps to the other branch at a crossing).
     The hint is anchored at a sample far from every crossing and carried along the line by the
@@ -189,7 +189,7 @@ def points_clearance(
     left, right, s_poly = _boundary_samples(track, step)
     crossings = crossings_of(track)
     if crossings and ordered:
-        s = _line_s(track, pts, crossings)
+        s = line_branch_s(track, pts, crossings)
         s, e = track.to_frenet(pts, s_hint=s)
     else:
         s, e = track.to_frenet(pts)

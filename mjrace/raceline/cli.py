@@ -40,7 +40,10 @@ def cmd_raceline(args: argparse.Namespace) -> int:
     line = compute_raceline(track, width=args.width, car=car, ggv=ggv, config=cfg)
     out = {"track": track.name, **line.summary(), "ggv": line.ggv.source if line.ggv else None}
     if args.out:
-        out["out"] = str(line.to_tum(args.out))
+        from mjrace.raceline.line import OUT_STEP_M  # lazy: start-up time
+
+        step = OUT_STEP_M if args.out_step is None else (args.out_step if args.out_step > 0 else None)
+        out["out"] = str(line.to_tum(args.out, step_m=step))
     if args.png:
         from mjrace.raceline.plot import plot_raceline  # lazy: start-up time
 
@@ -64,6 +67,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("--ggv", default=None, help="flat g-g limit A_LAT,A_LONG in m/s^2")
     p.add_argument("--out", default=None, help="write the line as a TUM trajectory CSV")
+    p.add_argument("--out-step", type=float, default=None,
+                   help="the written points are at most this far apart along the line (m; 0: the "
+                        "solver's samples; default mjrace.raceline.line.OUT_STEP_M, 1 m)")
     p.add_argument("--png", default=None, help="save a plot of the line")
     p.add_argument("--no-min-time", action="store_true", help="skip the minimum-time refinement")
     p.set_defaults(func=cmd_raceline)

@@ -16,6 +16,7 @@ The arrays ``s, xy, psi, kappa, vx, ax`` sample the line uniformly in its own ar
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,8 @@ from mjrace.tracks.track import Track, TrackSampling
 #: Smallest width stored in :attr:`Raceline.path` (m); Track needs positive widths and a line
 #: kept with zero clearance touches the boundary.
 MIN_PATH_WIDTH_M = 1e-3
+#: Largest spacing of the points of a written racing line (m; :func:`write_raceline`).
+OUT_STEP_M = 1.0
 
 
 @dataclass
@@ -172,9 +175,10 @@ class Raceline:
         }
 
     # -------------------------------------------------------------- I/O (format: mjrace.raceline.io)
-    def to_tum(self, path: str | Path) -> Path:
-        """Write the TUM trajectory CSV ``s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2``."""
-        return write_raceline(self, path)
+    def to_tum(self, path: str | Path, step_m: float | None = OUT_STEP_M) -> Path:
+        """Write the TUM trajectory CSV ``s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2``
+        (points every ``step_m`` along the line, see :func:`write_raceline`)."""
+        return write_raceline(self, path, step_m=step_m)
 
     @classmethod
     def from_tum(
@@ -205,9 +209,32 @@ def raceline_from_offsets(
     )
 
 
-def write_raceline(line: Raceline, path: str | Path, precision: int = 6) -> Path:
-    """Write ``line`` as a TUM trajectory CSV (format: :mod:`mjrace.raceline.io`)."""
-    data = np.column_stack([line.s, line.xy, line.psi, line.kappa, line.vx, line.ax])
+def write_raceline(line: Raceline, path: str | Path, precision: int = 6,
+                   step_m: float | None = OUT_STEP_M) -> Path:
+    """Write ``line`` as a TUM trajectory CSV (format: :mod:`mjrace.raceline.io`).
+
+    ``step_m``: the points are the line's own path (``line.path``, which passes through the
+    solver's samples) every ``step_m`` metres or closer, with the speed and acceleration
+    interpolated, when the solver's samples are farther apart; ``None`` writes the samples.
+    Whoever reads the file splines its points their own way: through the solver's 3 m samples a
+    chord-length cubic spline strayed 8 mm from the line the clearance was checked on and came
+    to 0.240 m of YasMarina's boundary for a width of 0.5 m; through 1 m points the ways agree.
+    """
+    if step_m is not None and not step_m > 0:
+        raise RacelineError(f"write_raceline: step_m must be > 0 (or None), got {step_m}")
+    length = float(line.length)
+    n = len(line.s)
+    if step_m is not None and length / max(n, 1) > step_m:
+        n = int(math.ceil(length / step_m))
+        s = np.linspace(0.0, length, n, endpoint=False)
+        xy = line.path.xy(s)
+        psi = line.path.heading(s)
+        kappa = line.path.curvature(s)
+        vx = np.interp(s, line.s, line.vx, period=length)
+        ax = np.interp(s, line.s, line.ax, period=length)
+        data = np.column_stack([s, xy, psi, kappa, vx, ax])
+    else:
+        data = np.column_stack([line.s, line.xy, line.psi, line.kappa, line.vx, line.ax])
     meta = (
         f"mjrace raceline; {PSI_NOTE}; lap_time_s={line.lap_time:.4f}; "
         f"length_m={line.length:.4f}; width_m={line.width:.4f}"
