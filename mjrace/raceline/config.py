@@ -14,7 +14,11 @@ class RacelineConfig:
             (m). ``None``: ``length / target_points`` clamped to ``[min_step_m, max_step_m]``.
         target_points: number of samples aimed at when ``step_m`` is ``None``.
         min_step_m: smallest automatic step (m).
-        max_step_m: largest automatic step (m).
+        max_step_m: largest automatic step (m). 2: on the 26 full-size TUM circuits (a track
+            longer than 3 km hits the cap) the lines of a 2 m step were as fast as or up to
+            0.21 % faster than those of 3 m on 22 and at most 0.11 % slower on 4, and faster
+            than the database's lines on all 26 (with 3 m, YasMarina was 0.12 % slower);
+            docs/raceline.md.
         width_margin_m: margin added to the car's width when no width is given (m); the line
             then keeps ``(car width + margin) / 2`` from each boundary. 0.3: with 0.2 (0.1 m
             from each side of the `h2h` car to the wall) `lqr` and `mcts-lqr` alone touched a
@@ -97,7 +101,7 @@ class RacelineConfig:
     step_m: float | None = None
     target_points: int = 1500
     min_step_m: float = 0.25
-    max_step_m: float = 3.0
+    max_step_m: float = 2.0
     width_margin_m: float = 0.5
     width_margin_length_frac: float = 0.15
     boundary_tolerance_m: float = 0.0
