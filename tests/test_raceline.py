@@ -325,6 +325,24 @@ def test_cli_prints_json_and_writes_files(tmp_path, capsys, track):
     assert Raceline.from_tum(out).lap_time == pytest.approx(data["lap_time_s"], rel=1e-3)
 
 
+def test_cli_out_step_sets_the_spacing_of_the_written_points(tmp_path, capsys, track):
+    from mjrace.raceline.io import read_trajectory
+    from mjrace.tracks.io import write_tum
+
+    csv = write_tum(track, tmp_path / "rr.csv")
+    written = {}
+    for step in ("0", "0.1"):  # the solver's samples (about 0.27 m apart here), 0.1 m
+        out = tmp_path / f"line-{step}.csv"
+        assert main(["raceline", str(csv), "--width", "1.0", "--ggv", "10,8", "--out", str(out),
+                     "--out-step", step, "--no-min-time"]) == 0
+        written[step], _ = read_trajectory(out)
+    capsys.readouterr()
+    gaps = np.linalg.norm(np.diff(written["0.1"][:, 1:3], axis=0), axis=1)
+    assert gaps.max() <= 0.1 * 1.01
+    samples = np.linalg.norm(np.diff(written["0"][:, 1:3], axis=0), axis=1)
+    assert samples.min() > 0.1 and len(written["0.1"]) > 2 * len(written["0"])
+
+
 def test_cli_narrow_track_exits_2(tmp_path, capsys, track):
     from mjrace.tracks.io import write_tum
 
