@@ -34,6 +34,18 @@ def test_shipped_methods_load() -> None:
     assert load_method_config("e2e").env_config().target.source == "none"
 
 
+def test_every_method_config_loads_under_its_own_name() -> None:
+    """Each YAML in the configs folder (the methods and the experiments' variants) loads, names
+    itself as its file does, and a variant of ``ours`` differs from it in PPO's discount only
+    where it says so."""
+    for name in method_names():
+        assert load_method_config(name).method == name
+    ours, longer = load_method_config("ours"), load_method_config("ours-gamma995")
+    assert longer.ppo.gamma == 0.995 and ours.ppo.gamma == 0.99
+    assert dataclasses.replace(longer.ppo, gamma=ours.ppo.gamma) == ours.ppo
+    assert longer.env == ours.env and longer.curriculum == ours.curriculum
+
+
 def test_unknown_method_lists_valid() -> None:
     with pytest.raises(UnknownNameError, match="ours-no-cbf"):
         load_method_config("nope")
