@@ -53,6 +53,14 @@ class GridMergeConfig:
             the bend of the lead-in's step back to the line, just behind the car, cap the speed
             at the car: a car let go at 15.7 m/s found 11.4 there, braked at full force in the
             bend and spun).
+        rejoin_length_factors: a rejoin path is built at these multiples of the shortest merge
+            length (:func:`~mjrace.control.offset_path.merge_length`), and the one with the
+            fastest profile over the longest of them is driven: a car let go along its held
+            lane where the racing line crosses the track points up to 17 degrees off the line,
+            and the shortest blend for its offset alone bent at 0.11 1/m (12.9 m/s for a car at
+            15.9: it braked at full force in the bend and spun). ``(1.0,)``: the shortest only.
+        rejoin_speed_tolerance_mps: of the rejoin paths whose slowest speed is within this of
+            the fastest one's, the shortest is driven.
         path: grid, grip fractions and margins of the merge path.
     """
 
