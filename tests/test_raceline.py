@@ -341,6 +341,8 @@ def test_cli_out_step_sets_the_spacing_of_the_written_points(tmp_path, capsys, t
     assert gaps.max() <= 0.1 * 1.01
     samples = np.linalg.norm(np.diff(written["0"][:, 1:3], axis=0), axis=1)
     assert samples.min() > 0.1 and len(written["0.1"]) > 2 * len(written["0"])
+    assert main(["raceline", str(csv), "--out", str(tmp_path / "x.csv"), "--out-step", "-1"]) == 2
+    assert "--out-step" in capsys.readouterr().err
 
 
 def test_cli_narrow_track_exits_2(tmp_path, capsys, track):

@@ -27,6 +27,8 @@ def cmd_raceline(args: argparse.Namespace) -> int:
     from mjrace.raceline.raceline import compute_raceline, resolve_car  # lazy: start-up time
     from mjrace.tracks.registry import load_track  # lazy: start-up time
 
+    if args.out_step is not None and not args.out_step >= 0:
+        raise ConfigError(f"--out-step must be >= 0 (0: the solver's samples), got {args.out_step}")
     track = load_track(args.track, scale=args.scale)
     # The car gives the default width and the default g-g-v; an explicit --ggv without --car
     # is a pure friction limit (no top speed from a car).
