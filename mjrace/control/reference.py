@@ -75,18 +75,15 @@ def accel_brake_passes(limit: np.ndarray, ds, a_acc: float, a_brk: float,
     vl = np.asarray(limit, dtype=float).tolist()
     n = len(vl)
     dl = np.broadcast_to(np.asarray(ds, dtype=float), (n,)).tolist()
-    if start is None:
-        for _ in range(2):
-            for i in range(n):
-                j = (i + 1) % n
-                vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_acc * dl[i]))
-    else:
-        i0 = int(start[0]) % n
-        vl[i0] = min(vl[i0], max(float(start[1]), 0.0))
-        for k in range(n - 1):
-            i = (i0 + k) % n
-            j = (i + 1) % n
-            vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_acc * dl[i]))
+    if start is None:  # twice around from sample 0
+        first, steps = 0, 2 * n
+    else:  # once around from the car, to the sample behind it
+        first, steps = int(start[0]) % n, n - 1
+        vl[first] = min(vl[first], max(float(start[1]), 0.0))
+    for k in range(steps):
+        i = (first + k) % n
+        j = (i + 1) % n
+        vl[j] = min(vl[j], math.sqrt(vl[i] ** 2 + 2.0 * a_acc * dl[i]))
     for _ in range(2):
         for i in range(n - 1, -1, -1):
             j = (i - 1) % n

@@ -195,12 +195,20 @@ class CarFollowing:
         # earlier call than the last one is stale: a global search instead)
         self._hints: dict[int, tuple[float, int]] = {}
         self._calls = 0
+        # the projections of this call, by car (the path test and the racing test both need
+        # the leader's; a second projection from the first's result repeated the work)
+        self._projected: dict[int, tuple[float, float]] = {}
 
     def _project(self, track, j: int, state) -> tuple[float, float]:
-        """Car ``j``'s centerline ``(s, e)``, from its hint of the last call when there is one."""
+        """Car ``j``'s centerline ``(s, e)``, once per call, from its hint of the last call when
+        there is one."""
+        done = self._projected.get(j)
+        if done is not None:
+            return done
         s_j, e_j = project_hinted(track, float(state[0]), float(state[1]), float(state[2]),
                                   fresh_hint(self._hints.get(j), self._calls))
         self._hints[j] = (s_j, self._calls)
+        self._projected[j] = (s_j, e_j)
         return s_j, e_j
 
     def _on_path(self, track, reference, reach: float, states, index: int, j: int) -> bool:
@@ -231,6 +239,7 @@ class CarFollowing:
         if not self.enabled or len(states) < 2:
             return v_ref
         self._calls += 1
+        self._projected = {}
         x, y, yaw, vx = (float(v) for v in states[index][:4])
         c, s = math.cos(yaw), math.sin(yaw)
         v_own = max(vx, 0.0)

@@ -93,7 +93,7 @@ def _boundary_samples(track: Track, step: float) -> tuple[np.ndarray, np.ndarray
     return left, right, s
 
 
-def _outside(s_poly: np.ndarray, window: tuple[float, float], length: float) -> np.ndarray:
+def outside_window(s_poly: np.ndarray, window: tuple[float, float], length: float) -> np.ndarray:
     """Mask of the boundary points whose ``s`` lies outside ``window`` (the ones kept)."""
     return ~np.array([in_window(float(v), window, length) for v in s_poly], dtype=bool)
 
@@ -138,13 +138,14 @@ def _distance_to_polyline(
     crossing it passed 0.07 m from the line, which then found no room).
     """
     m = len(poly)
-    kept = np.arange(m) if keep is None else np.flatnonzero(keep)
+    keep = np.ones(m, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    kept = np.flatnonzero(keep)
     out = np.array(fallback, dtype=float)
     if len(kept) == 0:
         return out
     tree = cKDTree(poly[kept])
     seg_len = np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1)
-    valid = np.ones(m, dtype=bool) if keep is None else (keep & np.roll(keep, -1))
+    valid = keep & np.roll(keep, -1)  # segments with both ends kept
     h = float(np.max(seg_len[valid])) if np.any(valid) else 0.0
     k = min(NEAREST_VERTICES, len(kept))
     d_vertex, idx = tree.query(points, k=k, distance_upper_bound=near + h)
@@ -166,9 +167,7 @@ def _distance_to_polyline(
     ap = q[:, None, :] - a
     dot = np.einsum("pkd,pkd->pk", ap, ab) / np.maximum(np.einsum("pkd,pkd->pk", ab, ab), 1e-300)
     d = ap - np.clip(dot, 0.0, 1.0)[..., None] * ab
-    d2 = np.einsum("pkd,pkd->pk", d, d)
-    if keep is not None:
-        d2 = np.where(ok | keep[starts], d2, np.inf)
+    d2 = np.where(ok | keep[starts], np.einsum("pkd,pkd->pk", d, d), np.inf)
     out[close] = np.sqrt(np.min(d2, axis=1))
     return out
 
@@ -208,7 +207,7 @@ def points_clearance(
             here = np.flatnonzero([in_window(float(v), mine, L) for v in s])
             if len(here):
                 q = pts[here]
-                keep = _outside(s_poly, other, L)
+                keep = outside_window(s_poly, other, L)
                 dl[here] = _distance_to_polyline(q, left, near, np.abs(gap_l[here]), keep)
                 dr[here] = _distance_to_polyline(q, right, near, np.abs(gap_r[here]), keep)
     return Clearance(s, e, np.where(gap_l < 0, -dl, dl), np.where(gap_r < 0, -dr, dr))
