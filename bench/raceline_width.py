@@ -38,7 +38,7 @@ import shapely
 from scipy.interpolate import CubicSpline
 
 from mjrace.raceline import GGV, RacelineConfig, compute_raceline
-from mjrace.raceline.clearance import line_branch_s
+from mjrace.raceline.clearance import line_branch_s, outside_window
 from mjrace.raceline.io import read_trajectory
 from mjrace.raceline.speed_profile import lap_time, speed_profile_closed
 from mjrace.tracks.crossings import crossings_of, in_window
@@ -50,6 +50,7 @@ from mjrace.tracks.track import Track
 BASELINE = RacelineConfig(
     exact_weight_jacobian=False, clearance_max_rounds=0,
     objective_rtol=float("inf"), min_time_weights=(1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1),
+    max_step_m=3.0,  # the step of then (2 m since 2026-12-20)
 )
 CHECK_STEP_M = 0.1
 LAP_STEP_M = 2.0
@@ -105,9 +106,8 @@ def measure(track: Track, xy: np.ndarray, ggv: GGV) -> dict:
             for mine, other in ((c.window_a, c.window_b), (c.window_b, c.window_a)):
                 near = np.array([in_window(float(v), (mine[0] - reach, mine[1] + reach), L) for v in s])
                 if near.any():
-                    keep = ~np.array([in_window(float(v), other, L) for v in s_b])
-                    keep &= np.roll(keep, -1)
-                    d[near] = _nearest(pts[near], poly, keep)
+                    keep = outside_window(s_b, other, L)
+                    d[near] = _nearest(pts[near], poly, keep & np.roll(keep, -1))
         d = np.where(outside, -d, d)
         out[f"min_{side}_m"] = round(float(d.min()), 4)
     out["min_m"] = min(out["min_left_m"], out["min_right_m"])
