@@ -1,10 +1,10 @@
 """Run a training checkpoint in its own training environments; how its episodes end (JSON).
 
     python scripts/probe_checkpoint.py RUN [--ckpt ckpt_002002944] [--t-s 1.0] [--episodes 24]
-                                           [--envs 8] [--solo] [--seed 100]
+                                           [--envs 8] [--solo] [--seed 100] [--stochastic]
 
 The checkpoint (model and VecNormalize statistics, ``RUN/checkpoints/<ckpt>``) drives the
-deterministic policy in ``--envs`` training environments of the run's own config (tracks cycling
+deterministic policy (its mean action; ``--stochastic``: sampled, as in training) in ``--envs`` training environments of the run's own config (tracks cycling
 through its training set) at a fixed curriculum ``--t-s``, against the run's opponent pool
 without self-play snapshots (so two checkpoints meet the same opponents), or alone with
 ``--solo``. Prints the end reasons of the first ``--episodes`` episodes, their mean laps and
@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 
-def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, solo: bool, seed: int) -> dict:
+def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, solo: bool, seed: int,
+          stochastic: bool = False) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from mjrace.agents.policy import CheckpointError
@@ -44,11 +45,12 @@ def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, sol
     # the trainer's loader: a missing or corrupt file is a CheckpointError naming it
     model, vn = _load(run, state, venv, "cpu")
     vn.training, vn.norm_reward = False, False
+    model.set_random_seed(seed)  # the sampled actions of --stochastic repeat with the seed
     obs = vn.reset()
     ends: collections.Counter = collections.Counter()
     laps, progress = [], []
     while len(laps) < episodes:
-        act, _ = model.predict(obs, deterministic=True)
+        act, _ = model.predict(obs, deterministic=not stochastic)
         obs, _, done, infos = vn.step(act)
         for d, info in zip(done, infos):
             if d and len(laps) < episodes:
@@ -57,7 +59,8 @@ def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, sol
                 laps.append(st["laps"])
                 progress.append(st["progress_m"])
     vn.close()
-    return {"run": str(run), "ckpt": name, "t_s": t_s, "solo": solo, "episodes": episodes,
+    return {"run": str(run), "ckpt": name, "t_s": t_s, "solo": solo, "stochastic": stochastic,
+            "episodes": episodes,
             "ends": dict(ends), "mean_laps": float(np.mean(laps)), "mean_progress_m": float(np.mean(progress))}
 
 
@@ -70,11 +73,12 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--solo", action="store_true")
     ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--stochastic", action="store_true", help="sample the actions (as in training)")
     a = ap.parse_args()
     from mjrace.errors import MjraceError
 
     try:
-        print(json.dumps(probe(a.run, a.ckpt, a.t_s, a.episodes, a.envs, a.solo, a.seed)))
+        print(json.dumps(probe(a.run, a.ckpt, a.t_s, a.episodes, a.envs, a.solo, a.seed, a.stochastic)))
     except (MjraceError, FileNotFoundError) as exc:  # a wrong folder or checkpoint name: no traceback
         import sys
 

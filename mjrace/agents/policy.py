@@ -6,7 +6,8 @@ network sizes, the method's environment overrides, observation normalisation sta
 observation with an :class:`~mjrace.task.observation.Observer` built on the race's
 :class:`~mjrace.task.core.RaceCore` for its method's reference line and target source (so that a
 ``thakkar`` policy sees centerline errors and min-time plans whatever the race's env shows),
-normalises it with the training statistics and returns the deterministic (Tanh mean) action.
+normalises it with the training statistics and returns the deterministic action (the Tanh of
+the Gaussian's mean, wherever the method puts its Tanh: :mod:`mjrace.agents.networks`).
 
 torch, gymnasium and stable-baselines3 are imported inside the functions that need them: they
 cost about a second of start-up, and the registry imports this module for every race.
@@ -74,22 +75,26 @@ def export_policy(model, obs_rms, method_cfg, path: str | os.PathLike, extra: di
 
 
 class _Actor:
-    """The deterministic actor rebuilt from a policy file (torch MLP + Tanh mean)."""
+    """The deterministic actor rebuilt from a policy file (torch MLP, Tanh of the mean)."""
 
     def __init__(self, meta: dict, state: dict) -> None:
         import torch
         from gymnasium import spaces
 
         from mjrace.agents.networks import (  # lazy: torch and SB3 cost ~1 s of start-up
-            TanhMeanPolicy,
+            SquashedGaussianPolicy,
+            policy_class,
             policy_kwargs,
         )
 
         torch.set_num_threads(1)
-        net = type("Net", (), meta["network"])
+        net = type("Net", (), {"squash": "mean", **meta["network"]})  # files before squash: mean
         obs_space = spaces.Box(-np.inf, np.inf, (meta["obs_dim"],), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self.policy = TanhMeanPolicy(obs_space, act_space, lambda _: 0.0, **policy_kwargs(net, meta["log_std_init"]))
+        cls = policy_class(net)
+        self.policy = cls(obs_space, act_space, lambda _: 0.0, **policy_kwargs(net, meta["log_std_init"]))
+        # a squashed Gaussian's action_net is the mean before its Tanh
+        self.squash_after = cls is SquashedGaussianPolicy
         missing, _ = self.policy.load_state_dict(state, strict=False)
         bad = [k for k in missing if not k.startswith(("value_net", "mlp_extractor.value_net"))]
         if bad:
@@ -103,7 +108,10 @@ class _Actor:
             # One features extractor given: SB3 returns a single tensor (its stub says maybe a pair).
             features = cast("torch.Tensor", self.policy.extract_features(t, self.policy.pi_features_extractor))
             latent = self.policy.mlp_extractor.forward_actor(features)
-            return self.policy.action_net(latent).numpy().reshape(-1)
+            mean = self.policy.action_net(latent)
+            if self.squash_after:
+                mean = self.torch.tanh(mean)
+            return mean.numpy().reshape(-1)
 
 
 def read_policy_file(path: str | os.PathLike) -> tuple[dict, dict]:

@@ -115,11 +115,16 @@ class NetworkConfig:
         layers: hidden layers of each network.
         units: units per hidden layer.
         activation: ``tanh`` or ``relu``.
+        squash: where the Tanh that bounds the action sits: ``mean`` (on the Gaussian's mean,
+            the samples clipped to the box: the paper's layer, and every shipped policy's) or
+            ``sample`` (on the sample: a squashed Gaussian whose race-time action is the
+            behaviour's median; :mod:`mjrace.agents.networks`).
     """
 
     layers: int
     units: int
     activation: str
+    squash: str = "mean"
 
 
 @dataclass(frozen=True)
@@ -343,6 +348,8 @@ def _check(cfg: MethodConfig, source: str) -> None:
         raise bad("ppo.target_kl", f"must be >= 0 (0: no early stop), got {p.target_kl}")
     if cfg.network.activation not in ("tanh", "relu"):
         raise bad("network.activation", f"must be 'tanh' or 'relu', got {cfg.network.activation!r}")
+    if cfg.network.squash not in ("mean", "sample"):
+        raise bad("network.squash", f"must be 'mean' or 'sample', got {cfg.network.squash!r}")
     if cfg.network.layers < 1 or cfg.network.units < 1:
         raise bad("network", "layers and units must be >= 1")
     t = cfg.training

@@ -28,7 +28,7 @@ from typing import Any
 import yaml
 
 from mjrace.agents import agent_names
-from mjrace.agents.networks import TanhMeanPolicy, policy_kwargs
+from mjrace.agents.networks import policy_class, policy_kwargs
 from mjrace.agents.policy import CheckpointError
 from mjrace.errors import MjraceError
 from mjrace.tracks.registry import track_names
@@ -206,7 +206,7 @@ def train(
                               clip_obs=t.clip_obs, gamma=cfg.ppo.gamma)
             p = cfg.ppo
             model = PPO(
-                TanhMeanPolicy, vn, learning_rate=p.schedule(), n_steps=p.n_steps,
+                policy_class(cfg.network), vn, learning_rate=p.schedule(), n_steps=p.n_steps,
                 batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
                 clip_range=p.clip_range, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
                 target_kl=p.target_kl or None, max_grad_norm=p.max_grad_norm, policy_kwargs=policy_kwargs(cfg.network, p.log_std_init),

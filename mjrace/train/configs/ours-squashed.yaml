@@ -1,0 +1,14 @@
+# Ours with the Tanh on the sampled action instead of on the Gaussian's mean (a squashed
+# Gaussian, network.squash: sample), at gamma 0.995: an experiment on the gap between the
+# policy PPO trains and the one that races (docs/training.md, "The behaviour and its mean").
+# With the Tanh on the mean, the curriculum policies sit at its flat end (throttle mean
+# 0.98-0.99 for half of the steps, where the gradient is 2-4 % of its value at zero), and the
+# clipped noise makes the sampled behaviour slower than the mean the races use: alone on the
+# real tire the final ours-gamma995 policy finishes 42 of 96 episodes sampled and 16 of 96 with
+# its mean. Everything else as in ours.yaml with ppo.gamma 0.995 (the sweep-gamma995 runs').
+extends: ours
+method: ours-squashed
+description: "ours with a squashed Gaussian (Tanh on the sample) and gamma 0.995"
+network: {squash: sample}
+ppo:
+  gamma: 0.995
