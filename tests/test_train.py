@@ -329,6 +329,51 @@ def test_policy_agent_own_observation(tiny_run) -> None:
     core.close()
 
 
+def test_squashed_gaussian_policy_trains_and_races_its_median(tmp_path: Path) -> None:
+    """network.squash: sample: the Tanh on the sampled action. Its samples are inside the box
+    without clipping, the race-time action is tanh(mean) (the samples' median), the policy file
+    rebuilds it exactly, and its log-likelihood is the Gaussian's before the Tanh."""
+    import torch
+
+    from mjrace.agents.networks import SquashedGaussianPolicy
+    from mjrace.agents.policy import _Actor, read_policy_file
+    from mjrace.train.trainer import train
+
+    out = tmp_path / "sq"
+    train("ours", steps=128, out=out, overrides={**TINY, "network.squash": "sample"}, progress=False)
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "checkpoints" / "ckpt_000000128.zip", device="cpu")
+    assert isinstance(model.policy, SquashedGaussianPolicy)
+    meta, state = read_policy_file(out / "policy.zip")
+    assert meta["network"]["squash"] == "sample"
+    actor = _Actor(meta, state)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(64, meta["obs_dim"])).astype(np.float32)
+    with torch.no_grad():
+        dist = model.policy.get_distribution(torch.as_tensor(obs))
+        mean = dist.distribution.mean.numpy()
+        model.policy.log_std.fill_(1.0)  # wide noise: many samples at the Tanh's flat end
+        dist = model.policy.get_distribution(torch.as_tensor(obs))
+        samples = np.stack([dist.get_actions().numpy() for _ in range(2000)])
+        u = np.arctanh(np.clip(samples[0], -1 + 1e-6, 1 - 1e-6))
+        logp = dist.log_prob(torch.as_tensor(samples[0])).numpy()
+    det, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(det, np.tanh(mean), atol=1e-6)
+    np.testing.assert_allclose(np.stack([actor(o) for o in obs]), det, atol=1e-6)
+    assert np.all(np.abs(samples) <= 1.0) and np.abs(samples).max() > 0.99
+    # the sample median per observation is the deterministic action (to sampling error)
+    assert np.abs(np.median(samples, axis=0) - det).max() < 0.25
+    sd = np.exp(1.0)
+    gauss = -0.5 * ((u - mean) / sd) ** 2 - np.log(sd) - 0.5 * np.log(2 * np.pi)
+    jac = np.log(1 - samples[0] ** 2 + 1e-6)
+    inside = np.all(np.abs(samples[0]) < 0.999, axis=1)  # float32's tanh keeps u there
+    assert inside.sum() > 32
+    np.testing.assert_allclose(logp[inside], (gauss - jac).sum(axis=1)[inside], rtol=1e-3, atol=1e-3)
+    with pytest.raises(ConfigError, match="network.squash"):
+        load_method_config("ours", {"network.squash": "tanh"})
+
+
 def test_corrupt_policy_file(tmp_path: Path) -> None:
     from mjrace.agents.policy import CheckpointError, PolicyAgent
 

@@ -43,7 +43,7 @@ ppo: &ppo
   # after 1M steps (71 % of episodes ending at a wall at 1.4-1.5M); bounded at 0.02: 36 %, twice
   # the laps per episode (results/decline, docs/training.md). Runs before 2026-12-19 used 0.
   target_kl: 0.02
-network: {layers: 8, units: 128, activation: tanh}
+network: {layers: 8, units: 128, activation: tanh, squash: mean}
 training:
   total_steps: 2000000
   n_envs: 16
