@@ -40,10 +40,13 @@ def test_every_method_config_loads_under_its_own_name() -> None:
     where it says so."""
     for name in method_names():
         assert load_method_config(name).method == name
-    ours, longer = load_method_config("ours"), load_method_config("ours-gamma995")
-    assert longer.ppo.gamma == 0.995 and ours.ppo.gamma == 0.99
-    assert dataclasses.replace(longer.ppo, gamma=ours.ppo.gamma) == ours.ppo
-    assert longer.env == ours.env and longer.curriculum == ours.curriculum
+    ours, shorter = load_method_config("ours"), load_method_config("ours-gamma099")
+    assert shorter.ppo.gamma == 0.99 and ours.ppo.gamma == 0.995
+    assert dataclasses.replace(shorter.ppo, gamma=ours.ppo.gamma) == ours.ppo
+    assert shorter.env == ours.env and shorter.curriculum == ours.curriculum
+    squashed = load_method_config("ours-squashed")
+    assert squashed.network.squash == "sample" and ours.network.squash == "mean"
+    assert dataclasses.replace(squashed.network, squash="mean") == ours.network and squashed.ppo == ours.ppo
 
 
 def test_unknown_method_lists_valid() -> None:

@@ -30,7 +30,10 @@ ppo: &ppo
   n_steps: 256
   batch_size: 1024
   n_epochs: 10
-  gamma: 0.99
+  # 0.995: a horizon of about 4 s at 20 ms steps (since 2026-12-20; 0.99 before, ours-gamma099):
+  # with 2 s the curriculum runs did not re-learn the real tire after t_end (70 % of episodes at
+  # a wall in their last window); with 4 s three runs of two seeds did (25-40 %).
+  gamma: 0.995
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
