@@ -20,6 +20,9 @@ instead, SAC's squashed Gaussian: the Gaussian lives before the Tanh, so its mea
 gradient at any size, the noise in action space shrinks towards the bounds, and the race-time
 action ``tanh(mean)`` is the median of the sampled behaviour. PPO's ratio is unchanged by the
 squashing (the Tanh's Jacobian is the same in the old and the new log-likelihood of an action).
+Tried on ``ours`` (seed 1, 2M steps): it closes the gap between the mean and the sampled policy,
+but both drive worse than the Tanh-on-the-mean policy of the same seed, so the methods keep the
+paper's layer (``squash: mean``) and ``ours-squashed`` keeps the experiment.
 """
 
 from __future__ import annotations
