@@ -4,8 +4,9 @@
                                            [--envs 8] [--solo] [--seed 100] [--stochastic]
 
 The checkpoint (model and VecNormalize statistics, ``RUN/checkpoints/<ckpt>``) drives the
-deterministic policy (its mean action; ``--stochastic``: sampled, as in training) in ``--envs`` training environments of the run's own config (tracks cycling
-through its training set) at a fixed curriculum ``--t-s``, against the run's opponent pool
+deterministic policy (its race-time action; ``--stochastic``: sampled, as in training) in
+``--envs`` training environments of the run's own config (tracks cycling through its training
+set) at a fixed curriculum ``--t-s``, against the run's opponent pool
 without self-play snapshots (so two checkpoints meet the same opponents), or alone with
 ``--solo``. Prints the end reasons of the first ``--episodes`` episodes, their mean laps and
 progress. It tells a policy that got worse from a pool that got harder, and what kills the
@@ -60,8 +61,7 @@ def probe(run: Path, ckpt: str | None, t_s: float, episodes: int, envs: int, sol
                 progress.append(st["progress_m"])
     vn.close()
     return {"run": str(run), "ckpt": name, "t_s": t_s, "solo": solo, "stochastic": stochastic,
-            "episodes": episodes,
-            "ends": dict(ends), "mean_laps": float(np.mean(laps)), "mean_progress_m": float(np.mean(progress))}
+            "episodes": episodes, "ends": dict(ends), "mean_laps": float(np.mean(laps)), "mean_progress_m": float(np.mean(progress))}
 
 
 def main() -> None:

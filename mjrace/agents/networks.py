@@ -27,13 +27,25 @@ paper's layer (``squash: mean``) and ``ours-squashed`` keeps the experiment.
 
 from __future__ import annotations
 
+import torch
 from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import get_action_dim
 from torch import nn
 
 
-class TanhMeanPolicy(ActorCriticPolicy):
+class BoundedPolicy(ActorCriticPolicy):
+    """An ``ActorCriticPolicy`` with a Tanh somewhere that bounds its actions; each subclass says
+    where, and so what its deterministic (race-time) action is."""
+
+    def race_action(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """The deterministic action from the actor's latent: SB3's ``mode()`` of the action
+        distribution, without building the distribution (a policy file's actor calls it every
+        control step)."""
+        raise NotImplementedError
+
+
+class TanhMeanPolicy(BoundedPolicy):
     """``ActorCriticPolicy`` whose action mean passes through a final ``Tanh``."""
 
     def _build(self, lr_schedule) -> None:
@@ -41,8 +53,11 @@ class TanhMeanPolicy(ActorCriticPolicy):
         # The Linear keeps its parameters (already in the optimiser); Tanh has none.
         self.action_net = nn.Sequential(self.action_net, nn.Tanh())
 
+    def race_action(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        return self.action_net(latent_pi)
 
-class SquashedGaussianPolicy(ActorCriticPolicy):
+
+class SquashedGaussianPolicy(BoundedPolicy):
     """``ActorCriticPolicy`` whose sampled action (mean plus noise) passes through a ``Tanh``.
 
     The deterministic action is ``tanh(mean)``; the entropy has no closed form, and PPO then
@@ -54,12 +69,15 @@ class SquashedGaussianPolicy(ActorCriticPolicy):
         self.action_dist = SquashedDiagGaussianDistribution(get_action_dim(self.action_space))
         super()._build(lr_schedule)
 
+    def race_action(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.action_net(latent_pi))
+
 
 SQUASHES = {"mean": TanhMeanPolicy, "sample": SquashedGaussianPolicy}
 """Policy class for each ``network.squash``: where the Tanh that bounds the action sits."""
 
 
-def policy_class(network) -> type[ActorCriticPolicy]:
+def policy_class(network) -> type[BoundedPolicy]:
     """The policy class of a :class:`~mjrace.train.config.NetworkConfig` (``squash``)."""
     return SQUASHES[network.squash]
 

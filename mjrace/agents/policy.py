@@ -82,7 +82,6 @@ class _Actor:
         from gymnasium import spaces
 
         from mjrace.agents.networks import (  # lazy: torch and SB3 cost ~1 s of start-up
-            SquashedGaussianPolicy,
             policy_class,
             policy_kwargs,
         )
@@ -91,10 +90,8 @@ class _Actor:
         net = type("Net", (), {"squash": "mean", **meta["network"]})  # files before squash: mean
         obs_space = spaces.Box(-np.inf, np.inf, (meta["obs_dim"],), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        cls = policy_class(net)
-        self.policy = cls(obs_space, act_space, lambda _: 0.0, **policy_kwargs(net, meta["log_std_init"]))
-        # a squashed Gaussian's action_net is the mean before its Tanh
-        self.squash_after = cls is SquashedGaussianPolicy
+        self.policy = policy_class(net)(obs_space, act_space, lambda _: 0.0,
+                                        **policy_kwargs(net, meta["log_std_init"]))
         missing, _ = self.policy.load_state_dict(state, strict=False)
         bad = [k for k in missing if not k.startswith(("value_net", "mlp_extractor.value_net"))]
         if bad:
@@ -108,10 +105,7 @@ class _Actor:
             # One features extractor given: SB3 returns a single tensor (its stub says maybe a pair).
             features = cast("torch.Tensor", self.policy.extract_features(t, self.policy.pi_features_extractor))
             latent = self.policy.mlp_extractor.forward_actor(features)
-            mean = self.policy.action_net(latent)
-            if self.squash_after:
-                mean = self.torch.tanh(mean)
-            return mean.numpy().reshape(-1)
+            return self.policy.race_action(latent).numpy().reshape(-1)
 
 
 def read_policy_file(path: str | os.PathLike) -> tuple[dict, dict]:
